@@ -1,0 +1,182 @@
+"""The interface every backend implements.
+
+A *backend* is one device that runs the pipeline (``warp:cuda:0``,
+``opencl:0:0``...). It opens *streams*: the device-resident state of one or
+more video streams of a fixed geometry (buffers, compiled kernels, the
+previous frame). A stream runs the per-frame pipeline as separate steps so
+that each can be timed alone::
+
+    upload -> preprocess -> match -> reduce -> download -> advance
+
+Steps may be asynchronous on the device; ``download`` and ``synchronize``
+wait for them. A backend family (``warp``, ``opencl``) has *variants*: stream
+classes that differ in their kernels, each listed in the family's
+``VARIANTS`` table by name, so adding a variant is one file and one line.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from typing import ClassVar, Mapping
+
+import numpy as np
+
+from ..params import Geometry
+from ..result import StepOutputs
+
+__all__ = ["Backend", "Stream", "BackendUnavailableError", "load_object"]
+
+
+class BackendUnavailableError(RuntimeError):
+    """A backend's package or device is missing; the message says what to install or check."""
+
+
+def load_object(path: str):
+    """Import ``"package.module:Name"`` and return ``Name``."""
+    module, _, name = path.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+class Stream(ABC):
+    """Device state for ``batch`` streams of frames of one geometry.
+
+    Subclasses implement the steps; :meth:`run` strings them together.
+
+    Parameters
+    ----------
+    backend : Backend
+    geometry : Geometry
+    batch : int
+        Number of independent streams processed per launch. Frames are passed
+        as one array of shape (batch, H, W) or (batch, H, W, 3).
+    """
+
+    #: Variant name, set by :meth:`Backend.open_stream` from the family's ``VARIANTS`` table.
+    variant: str = ""
+
+    def __init__(self, backend: "Backend", geometry: Geometry, batch: int = 1):
+        self.backend = backend
+        self.geometry = geometry
+        self.batch = batch
+        self.primed = False  # True once a previous frame is on the device
+
+    # -- steps -------------------------------------------------------------
+    @abstractmethod
+    def upload(self, frames: np.ndarray) -> None:
+        """Copy ``frames`` (batch, H, W[, 3]) uint8 to the device."""
+
+    @abstractmethod
+    def preprocess(self) -> None:
+        """Steps 1-2: grey and downscale the uploaded frames into the current buffer."""
+
+    @abstractmethod
+    def match(self) -> None:
+        """Step 4: block search of the current frame in the previous one."""
+
+    @abstractmethod
+    def reduce(self) -> None:
+        """Steps 5-8: magnitude, histogram, threshold, mask, projection, column extents."""
+
+    @abstractmethod
+    def download(self, maps: bool) -> list[StepOutputs]:
+        """Wait for the device and return one :class:`StepOutputs` per stream.
+
+        The grid-shaped maps come back only when ``maps`` is true.
+        """
+
+    @abstractmethod
+    def advance(self) -> None:
+        """Make the current processed frame the previous one (no copy where avoidable)."""
+
+    def synchronize(self) -> None:
+        """Wait for all queued device work."""
+
+    def memory(self) -> dict[str, int]:
+        """Bytes held for this stream: ``{"device": ..., "host": ...}``."""
+        return {"device": 0, "host": 0}
+
+    def close(self) -> None:
+        """Release device resources early (they are also released when collected)."""
+
+    # -- the pipeline ------------------------------------------------------
+    def run(self, frames: np.ndarray, *, maps: bool = True) -> list[StepOutputs] | None:
+        """Process one frame per stream; ``None`` for the very first (no previous frame)."""
+        self.upload(frames)
+        self.preprocess()
+        if not self.primed:
+            self.advance()
+            self.synchronize()
+            self.primed = True
+            return None
+        self.match()
+        self.reduce()
+        outputs = self.download(maps)
+        self.advance()
+        return outputs
+
+    def reset(self) -> None:
+        """Forget the previous frame: the next frame starts a new stream."""
+        self.primed = False
+
+
+class Backend(ABC):
+    """One device of one backend family.
+
+    Subclasses set ``family``, ``VARIANTS`` and implement :meth:`probe` and
+    :meth:`open`. Instances are made through :func:`bbme.backends.get_backend`.
+    """
+
+    family: ClassVar[str] = ""
+    #: variant name -> "module:StreamClass", imported only when used.
+    VARIANTS: ClassVar[Mapping[str, str]] = {}
+    #: False for comparison engines that are not bit-exact with the reference.
+    exact: ClassVar[bool] = True
+
+    def __init__(self, name: str, *, kind: str, description: str):
+        self.name = name
+        self.kind = kind  # "cpu" or "gpu"
+        self.description = description
+
+    @classmethod
+    @abstractmethod
+    def probe(cls) -> tuple[list[str], dict[str, str]]:
+        """What this family can run here.
+
+        Returns ``(names, unavailable)``: usable backend names, fastest first,
+        and for each name (or pattern) that cannot run here, the reason.
+        """
+
+    @classmethod
+    @abstractmethod
+    def open(cls, name: str) -> "Backend":
+        """The backend called ``name``; raises :class:`BackendUnavailableError` if it cannot run here."""
+
+    @property
+    def default_variant(self) -> str:
+        """The variant used when none is named: the fastest on this kind of device."""
+        return next(iter(self.VARIANTS))
+
+    def variants(self) -> list[str]:
+        return list(self.VARIANTS)
+
+    def resolve_variant(self, variant: str | None) -> str:
+        """Validate a variant name (``None`` means the default) and return it."""
+        variant = self.default_variant if variant is None else variant
+        if not isinstance(variant, str):
+            raise TypeError(f"variant must be a string, got {type(variant).__name__} {variant!r}")
+        if variant not in self.VARIANTS:
+            raise ValueError(
+                f"variant must be one of {sorted(self.VARIANTS)} for backend {self.name!r}, got {variant!r}"
+            )
+        return variant
+
+    def open_stream(self, geometry: Geometry, *, variant: str | None = None, batch: int = 1) -> Stream:
+        """Allocate buffers and compile (or fetch from cache) the variant's kernels."""
+        variant = self.resolve_variant(variant)
+        stream = load_object(self.VARIANTS[variant])(self, geometry, batch)
+        stream.variant = variant
+        return stream
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name}: {self.description}>"

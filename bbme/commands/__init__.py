@@ -1,0 +1,1 @@
+"""The ``bbme`` subcommands, one module each (see :mod:`bbme.cli`)."""

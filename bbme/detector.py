@@ -1,0 +1,241 @@
+"""The public detector: a stream of frames in, obstacles out."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import reference
+from .backends import resolve, warn_fallback
+from .params import Geometry, Params, check_frame, check_grey, check_int
+from .result import Result, StepOutputs
+
+__all__ = ["Detector", "BatchDetector", "block_match"]
+
+
+class _StreamingBase:
+    """Shared by :class:`Detector` and :class:`BatchDetector`: backend choice and result assembly."""
+
+    def __init__(self, *, block_size, search_range, scale, min_column_blocks, backend, variant, maps, batch):
+        self.params = Params(block_size=block_size, search_range=search_range, scale=scale,
+                             min_column_blocks=min_column_blocks)
+        if not isinstance(maps, (bool, np.bool_)):
+            raise TypeError(f"maps must be a bool, got {type(maps).__name__} {maps!r}")
+        self.maps = bool(maps)
+        self._batch = batch
+        self._backend, note = resolve(backend)
+        self._variant = self._backend.resolve_variant(variant)
+        warn_fallback(note, stacklevel=4)
+        self._stream = None
+        self._geometry: Geometry | None = None
+        self._index = 0
+
+    @property
+    def backend(self) -> str:
+        """Name of the backend that computes the results."""
+        return self._backend.name
+
+    @property
+    def variant(self) -> str:
+        return self._variant
+
+    @property
+    def geometry(self) -> Geometry | None:
+        """Geometry of the stream, fixed by its first frame (``None`` before it)."""
+        return self._geometry
+
+    @property
+    def frame_index(self) -> int:
+        """Index the next frame will get."""
+        return self._index
+
+    def memory(self) -> dict[str, int]:
+        """Bytes held per the whole stream state: ``{"device": ..., "host": ...}``."""
+        return self._stream.memory() if self._stream is not None else {"device": 0, "host": 0}
+
+    def reset(self) -> None:
+        """Start a new stream: forget the previous frame (and the frame size)."""
+        if self._stream is not None:
+            self._stream.close()
+        self._stream = None
+        self._geometry = None
+        self._index = 0
+
+    def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
+        if self._geometry is None:
+            return self.params.geometry(shape)
+        if tuple(shape) != self._geometry.frame_shape:
+            raise ValueError(
+                f"{name} must keep the stream's shape {self._geometry.frame_shape}, got {tuple(shape)}; "
+                f"call reset() to start a stream of another size"
+            )
+        return self._geometry
+
+    def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
+        if self._stream is None:
+            self._stream = self._backend.open_stream(geometry, variant=self._variant, batch=self._batch)
+            self._geometry = geometry
+        outputs = self._stream.run(frames, maps=self.maps)
+        self._index += 1
+        return outputs
+
+    def _result(self, out: StepOutputs) -> Result:
+        g, p = self._geometry, self.params
+        obstacles = reference.find_obstacles(
+            out.projection, out.column_top, out.column_bottom,
+            block_size=p.block_size, scale=p.scale, min_column_blocks=p.min_column_blocks,
+        )
+        return Result(
+            frame_index=self._index - 1, histogram=out.histogram, threshold=int(out.threshold),
+            projection=out.projection, obstacles=obstacles, backend=self.backend, variant=self.variant,
+            frame_shape=g.frame_shape, motion=out.motion, cost=out.cost, mask=out.mask,
+            motion_image=out.motion_image, column_top=out.column_top, column_bottom=out.column_bottom,
+        )
+
+
+class Detector(_StreamingBase):
+    """Detect approaching moving obstacles in a stream of camera frames.
+
+    Parameters
+    ----------
+    block_size : int, keyword-only
+        Block side S in processed pixels (default 8).
+    search_range : int, keyword-only
+        R, the horizontal search range -R..R (default 16).
+    scale : int, keyword-only
+        Integer downscale factor before matching (default 2).
+    min_column_blocks : int, keyword-only
+        Masked blocks a block column needs to count as obstacle (default 3).
+    backend : str, keyword-only
+        A name from :func:`bbme.backends` or ``"auto"`` (default): the fastest
+        available, with a warning when that means the CPU.
+    variant : str or None, keyword-only
+        Kernel variant (see :func:`bbme.variants`); ``None`` picks the
+        backend's fastest.
+    maps : bool, keyword-only
+        Return the grid-shaped maps (motion, cost, mask, motion image) with
+        each result (default True). With False only the small results cross
+        from the device.
+
+    Examples
+    --------
+    >>> det = bbme.Detector(backend="numpy")
+    >>> for frame in frames:              # (H, W, 3) BGR uint8
+    ...     result = det.process(frame)   # None for the first frame
+    """
+
+    def __init__(self, *, block_size: int = 8, search_range: int = 16, scale: int = 2,
+                 min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
+                 maps: bool = True):
+        super().__init__(block_size=block_size, search_range=search_range, scale=scale,
+                         min_column_blocks=min_column_blocks, backend=backend, variant=variant,
+                         maps=maps, batch=1)
+
+    def process(self, frame: np.ndarray) -> Result | None:
+        """Process the next frame.
+
+        Parameters
+        ----------
+        frame : (H, W) or (H, W, 3) uint8
+            Grey, or BGR in OpenCV's channel order. Every frame of a stream
+            has the shape of the first.
+
+        Returns
+        -------
+        Result or None
+            ``None`` for the first frame of the stream, which has nothing to
+            be compared with. A rejected frame raises before any device work
+            and leaves the stream as it was.
+        """
+        frame = check_frame(frame)
+        geometry = self._check_shape(frame.shape, "frame")
+        outputs = self._run(frame[None], geometry)
+        return None if outputs is None else self._result(outputs[0])
+
+
+class BatchDetector(_StreamingBase):
+    """Detect obstacles in ``streams`` independent video streams at once.
+
+    Each call to :meth:`process` takes one frame of every stream, as one
+    array, and processes all of them in the same kernel launches. Parameters
+    are those of :class:`Detector`, plus ``streams``.
+    """
+
+    def __init__(self, *, streams: int, block_size: int = 8, search_range: int = 16, scale: int = 2,
+                 min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
+                 maps: bool = True):
+        streams = check_int("streams", streams, minimum=1)
+        super().__init__(block_size=block_size, search_range=search_range, scale=scale,
+                         min_column_blocks=min_column_blocks, backend=backend, variant=variant,
+                         maps=maps, batch=streams)
+
+    @property
+    def streams(self) -> int:
+        return self._batch
+
+    def process(self, frames: np.ndarray) -> list[Result] | None:
+        """Process one frame per stream.
+
+        Parameters
+        ----------
+        frames : (streams, H, W) or (streams, H, W, 3) uint8
+
+        Returns
+        -------
+        list of Result (one per stream), or None for the first frames.
+        """
+        if not isinstance(frames, np.ndarray):
+            raise TypeError(f"frames must be a numpy.ndarray of uint8, got {type(frames).__name__}")
+        if frames.ndim not in (3, 4) or frames.shape[0] != self._batch:
+            raise ValueError(
+                f"frames must have shape (streams={self._batch}, H, W) or ({self._batch}, H, W, 3), "
+                f"got {frames.shape}"
+            )
+        check_frame(frames[0], "frames[i]")
+        frames = np.ascontiguousarray(frames)
+        geometry = self._check_shape(frames.shape[1:], "frames[i]")
+        outputs = self._run(frames, geometry)
+        return None if outputs is None else [self._result(o) for o in outputs]
+
+
+def block_match(prev: np.ndarray, cur: np.ndarray, *, block_size: int, search_range: int,
+                backend: str = "numpy", variant: str | None = None):
+    """Horizontal exhaustive block matching of two grey frames.
+
+    Parameters
+    ----------
+    prev, cur : (H, W) uint8
+        The previous and the current frame, of the same shape.
+    block_size : int
+        Block side S.
+    search_range : int
+        Offsets -R..R are searched.
+    backend, variant : str
+        Where to compute (default the NumPy reference).
+
+    Returns
+    -------
+    motion : (H // S, W // S) int32
+        Per block, how far its content moved from ``prev`` to ``cur``,
+        positive to the right.
+    cost : (H // S, W // S) int32
+        The SAD of the chosen candidate.
+    """
+    prev = check_grey(prev, "prev")
+    cur = check_grey(cur, "cur")
+    if prev.shape != cur.shape:
+        raise ValueError(f"cur must have the shape of prev {prev.shape}, got {cur.shape}")
+    params = Params(block_size=block_size, search_range=search_range, scale=1)
+    geometry = params.geometry(cur.shape)
+    chosen, note = resolve(backend)
+    warn_fallback(note)
+    stream = chosen.open_stream(geometry, variant=variant, batch=1)
+    try:
+        stream.run(prev[None])
+        stream.upload(cur[None])
+        stream.preprocess()
+        stream.match()
+        stream.reduce()
+        out = stream.download(maps=True)[0]
+    finally:
+        stream.close()
+    return out.motion, out.cost

@@ -1,0 +1,205 @@
+"""The NumPy reference: the specification of every pipeline step.
+
+Each function is one step of ``docs/ALGORITHM.md``, written for clarity. Every
+kernel backend must reproduce these results bit for bit: all arithmetic is on
+integers and the one tie-break of the block search is stated in
+:func:`motion_rank`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import Geometry
+from .result import Obstacle
+
+__all__ = [
+    "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
+    "block_match", "magnitude_image", "histogram", "peak_threshold", "column_extents",
+    "find_obstacles", "reduce",
+]
+
+#: BT.601 luma weights in 14-bit fixed point for (B, G, R); they sum to 2**14.
+#: Grey = (1868*B + 9617*G + 4899*R + 2**13) >> 14, OpenCV's own integer formula.
+GREY_WEIGHTS = (1868, 9617, 4899)
+GREY_SHIFT = 14
+
+
+def to_grey(frame: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 unchanged, or (H, W, 3) BGR uint8 to (H, W) grey uint8."""
+    if frame.ndim == 2:
+        return frame.copy()
+    bgr = frame.astype(np.int32)
+    wb, wg, wr = GREY_WEIGHTS
+    luma = wb * bgr[..., 0] + wg * bgr[..., 1] + wr * bgr[..., 2]
+    return ((luma + (1 << (GREY_SHIFT - 1))) >> GREY_SHIFT).astype(np.uint8)
+
+
+def downscale(grey: np.ndarray, scale: int) -> np.ndarray:
+    """Box-average ``scale x scale`` cells, rounding half up.
+
+    The frame is first cropped to a multiple of ``scale`` from the top-left.
+    Returns (H // scale, W // scale) uint8.
+    """
+    if scale == 1:
+        return grey.copy()
+    h, w = grey.shape[0] // scale, grey.shape[1] // scale
+    cells = grey[: h * scale, : w * scale].astype(np.int32).reshape(h, scale, w, scale)
+    area = scale * scale
+    return ((cells.sum(axis=(1, 3)) + area // 2) // area).astype(np.uint8)
+
+
+def preprocess(frame: np.ndarray, scale: int) -> np.ndarray:
+    """Steps 1 and 2: grey, then downscale."""
+    return downscale(to_grey(frame), scale)
+
+
+def motion_rank(motion: int) -> int:
+    """Tie-break rank of a motion: 0, -1, +1, -2, +2, ... get ranks 0, 1, 2, 3, 4, ...
+
+    Among candidates of equal SAD the one of smallest rank wins: the smaller
+    ``|motion|``, and of ``+m`` and ``-m`` the negative one.
+    """
+    return 2 * abs(motion) - (1 if motion < 0 else 0)
+
+
+def motion_order(search_range: int) -> list[int]:
+    """All motions -R..R in increasing :func:`motion_rank`."""
+    order = [0]
+    for m in range(1, search_range + 1):
+        order += [-m, m]
+    return order
+
+
+def block_match(prev: np.ndarray, cur: np.ndarray, block_size: int, search_range: int):
+    """Exhaustive horizontal block search (step 4).
+
+    Parameters
+    ----------
+    prev, cur : (H, W) uint8
+        Previous and current processed grey frames.
+    block_size : int
+        S; the grid is (H // S, W // S) blocks from the top-left corner.
+    search_range : int
+        R; offsets d in [-R, R], a candidate counting only when it lies wholly
+        inside ``prev``.
+
+    Returns
+    -------
+    motion : (H // S, W // S) int32
+        ``-d`` of the best candidate: how far the block's content moved from
+        ``prev`` to ``cur``, positive to the right.
+    cost : (H // S, W // S) int32
+        The best candidate's sum of absolute differences.
+    """
+    s = block_size
+    height, width = cur.shape
+    gh, gw = height // s, width // s
+    cur_blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
+    prev_rows = prev[: gh * s].astype(np.int32)
+    block_x = np.arange(gw) * s
+    pixel = np.arange(s)
+
+    best_cost = np.full((gh, gw), np.iinfo(np.int32).max, dtype=np.int64)
+    best_motion = np.zeros((gh, gw), dtype=np.int32)
+    # Visiting candidates in tie-break order and keeping only strict
+    # improvements makes the earliest (lowest-rank) candidate win ties.
+    for motion in motion_order(search_range):
+        x = block_x - motion  # candidate's left column in prev: x0 + d, d = -motion
+        inside = (x >= 0) & (x + s <= width)
+        if not inside.any():
+            continue
+        columns = np.clip(x[:, None] + pixel[None, :], 0, width - 1)  # (gw, s)
+        candidate = prev_rows[:, columns].reshape(gh, s, gw, s)
+        sad = np.abs(cur_blocks - candidate).sum(axis=(1, 3))
+        better = inside[None, :] & (sad < best_cost)
+        best_cost[better] = sad[better]
+        best_motion[better] = motion
+    return best_motion, best_cost.astype(np.int32)
+
+
+def magnitude_image(magnitude: np.ndarray, search_range: int) -> np.ndarray:
+    """Step 5's grey image: ``|motion| * 255 // R`` as uint8 (all zeros when R = 0)."""
+    if search_range == 0:
+        return np.zeros(magnitude.shape, dtype=np.uint8)
+    return (magnitude.astype(np.int32) * 255 // search_range).astype(np.uint8)
+
+
+def histogram(magnitude: np.ndarray, search_range: int) -> np.ndarray:
+    """Step 6: counts of each magnitude 0..R over all blocks, (R + 1,) int32."""
+    return np.bincount(magnitude.ravel(), minlength=search_range + 1).astype(np.int32)
+
+
+def peak_threshold(hist: np.ndarray) -> int:
+    """Step 7: the bin of the histogram's global peak, the lowest bin winning ties."""
+    return int(np.argmax(hist))
+
+
+def column_extents(mask: np.ndarray):
+    """Per block column: the first masked row, and one past the last.
+
+    Returns ``(top, bottom)``, each (grid_width,) int32; a column with no
+    masked block has ``top = grid_height`` and ``bottom = 0``.
+    """
+    gh = mask.shape[0]
+    rows = np.arange(gh, dtype=np.int32)[:, None]
+    top = np.where(mask, rows, gh).min(axis=0).astype(np.int32)
+    bottom = np.where(mask, rows + 1, 0).max(axis=0).astype(np.int32)
+    return top, bottom
+
+
+def find_obstacles(projection, top, bottom, *, block_size: int, scale: int, min_column_blocks: int):
+    """Step 9: maximal runs of block columns with ``projection >= min_column_blocks``.
+
+    Each run gives an :class:`~bbme.Obstacle` whose box spans the run's
+    columns and, vertically, its masked rows, in input-frame pixels (``x1``
+    and ``y1`` exclusive). Listed largest area first, then left to right.
+    """
+    cell = block_size * scale
+    strong = np.asarray(projection) >= min_column_blocks
+    obstacles = []
+    c = 0
+    n = len(strong)
+    while c < n:
+        if not strong[c]:
+            c += 1
+            continue
+        start = c
+        while c < n and strong[c]:
+            c += 1
+        end = c  # exclusive
+        obstacles.append(Obstacle(
+            x0=start * cell, y0=int(np.min(top[start:end])) * cell,
+            x1=end * cell, y1=int(np.max(bottom[start:end])) * cell,
+            blocks=int(np.sum(projection[start:end])),
+        ))
+    obstacles.sort(key=lambda o: (-o.area, o.x0))
+    return obstacles
+
+
+def reduce(motion: np.ndarray, search_range: int) -> dict:
+    """Steps 5 to 8 from a motion field: everything the kernels' reduction computes."""
+    magnitude = np.abs(motion)
+    hist = histogram(magnitude, search_range)
+    threshold = peak_threshold(hist)
+    mask = magnitude > threshold
+    top, bottom = column_extents(mask)
+    return {
+        "motion_image": magnitude_image(magnitude, search_range),
+        "histogram": hist,
+        "threshold": threshold,
+        "mask": mask,
+        "projection": mask.sum(axis=0).astype(np.int32),
+        "column_top": top,
+        "column_bottom": bottom,
+    }
+
+
+def process_pair(prev_frame: np.ndarray, frame: np.ndarray, geometry: Geometry) -> dict:
+    """Steps 1 to 8 for two input frames; the whole reference pipeline bar step 9."""
+    prev = preprocess(prev_frame, geometry.scale)
+    cur = preprocess(frame, geometry.scale)
+    motion, cost = block_match(prev, cur, geometry.block_size, geometry.search_range)
+    out = reduce(motion, geometry.search_range)
+    out.update(motion=motion, cost=cost)
+    return out

@@ -1,0 +1,127 @@
+"""What the detector returns for each frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Obstacle", "StepOutputs", "Result"]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One detected moving obstacle: a box in input-frame pixels.
+
+    ``x1`` and ``y1`` are exclusive. ``blocks`` is the number of masked blocks
+    in the obstacle's block columns.
+    """
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    blocks: int = 0
+
+    @property
+    def width(self) -> int:
+        return self.x1 - self.x0
+
+    @property
+    def height(self) -> int:
+        return self.y1 - self.y0
+
+    @property
+    def area(self) -> int:
+        return self.width * self.height
+
+    @property
+    def center_x(self) -> float:
+        return (self.x0 + self.x1) / 2
+
+    def as_dict(self) -> dict:
+        return {"x0": self.x0, "y0": self.y0, "x1": self.x1, "y1": self.y1, "blocks": self.blocks}
+
+
+@dataclass
+class StepOutputs:
+    """What a backend's stream hands back for one frame of one stream.
+
+    The small results always come back; the grid-shaped maps only when asked
+    for (otherwise ``None``).
+
+    Attributes
+    ----------
+    histogram : (R + 1,) int32
+    threshold : int
+    projection, column_top, column_bottom : (grid_width,) int32
+    motion, cost : (grid_height, grid_width) int32, or None
+    mask : (grid_height, grid_width) bool, or None
+    motion_image : (grid_height, grid_width) uint8, or None
+    """
+
+    histogram: np.ndarray
+    threshold: int
+    projection: np.ndarray
+    column_top: np.ndarray
+    column_bottom: np.ndarray
+    motion: np.ndarray | None = None
+    cost: np.ndarray | None = None
+    mask: np.ndarray | None = None
+    motion_image: np.ndarray | None = None
+
+
+@dataclass
+class Result:
+    """The detector's findings for one frame (compared with the frame before it).
+
+    Attributes
+    ----------
+    frame_index : int
+        Index of this frame in the stream (the first frame is 0 and yields no
+        result, so results start at 1).
+    motion : (grid_height, grid_width) int32 or None
+        Per block, how far its content moved since the previous frame, in
+        processed pixels, positive to the right. ``None`` when the detector
+        was made with ``maps=False``; likewise ``cost``, ``mask`` and
+        ``motion_image``.
+    cost : (grid_height, grid_width) int32 or None
+        SAD of each block's best match.
+    mask : (grid_height, grid_width) bool or None
+        Blocks moving faster than the threshold.
+    motion_image : (grid_height, grid_width) uint8 or None
+        ``|motion| * 255 // R``, the paper's disparity map (Fig. 3(b)).
+    histogram : (R + 1,) int32
+        Number of blocks of each motion magnitude.
+    threshold : int
+        The histogram's peak bin; blocks with a larger magnitude are masked.
+    projection : (grid_width,) int32
+        Masked blocks per block column.
+    obstacles : list of Obstacle
+        Largest area first.
+    backend, variant : str
+        What computed it.
+    """
+
+    frame_index: int
+    histogram: np.ndarray
+    threshold: int
+    projection: np.ndarray
+    obstacles: list[Obstacle]
+    backend: str
+    variant: str
+    frame_shape: tuple[int, ...] = ()
+    motion: np.ndarray | None = None
+    cost: np.ndarray | None = None
+    mask: np.ndarray | None = None
+    motion_image: np.ndarray | None = None
+    column_top: np.ndarray | None = field(default=None, repr=False)
+    column_bottom: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def frame_width(self) -> int:
+        return int(self.frame_shape[1])
+
+    @property
+    def frame_height(self) -> int:
+        return int(self.frame_shape[0])
