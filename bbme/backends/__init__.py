@@ -44,11 +44,10 @@ def family_of(name: str) -> type[Backend]:
 
 @lru_cache(maxsize=None)
 def _probe(family: str) -> tuple[tuple[str, ...], tuple[tuple[str, str], ...]]:
-    cls = load_object(FAMILIES[family])
     try:
-        names, reasons = cls.probe()
-    except Exception as exc:  # a broken driver must not hide the other families
-        names, reasons = [], {f"{family}": f"probing failed: {exc}"}
+        names, reasons = load_object(FAMILIES[family]).probe()
+    except Exception as exc:  # a broken install or driver must not hide the other families
+        names, reasons = [], {family: f"probing failed: {type(exc).__name__}: {exc}"}
     return tuple(names), tuple(reasons.items())
 
 
