@@ -92,6 +92,23 @@ class Stream(ABC):
     def synchronize(self) -> None:
         """Wait for all queued device work."""
 
+    #: True where :meth:`preload` keeps the frames in device memory, so that
+    #: :meth:`use_preloaded` moves no frame across the bus.
+    resident_preload: ClassVar[bool] = False
+
+    def preload(self, frame_sets: np.ndarray) -> None:
+        """Keep ``frame_sets`` (K, batch, H, W[, 3]) uint8 ready as inputs.
+
+        For measuring frames that are already resident on the device (as from
+        a camera or decoder writing to device memory). This default keeps them
+        on the host and :meth:`use_preloaded` uploads them.
+        """
+        self._preloaded = [np.ascontiguousarray(f) for f in frame_sets]
+
+    def use_preloaded(self, k: int) -> None:
+        """Make preloaded frame set ``k`` the input of the next :meth:`preprocess` (instead of :meth:`upload`)."""
+        self.upload(self._preloaded[k])
+
     def memory(self) -> dict[str, int]:
         """Bytes held for this stream: ``{"device": ..., "host": ...}``."""
         return {"device": 0, "host": 0}
