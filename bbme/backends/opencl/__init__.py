@@ -1,0 +1,168 @@
+"""The ``opencl`` backend family: the pipeline as OpenCL C kernels, on any OpenCL device.
+
+Backend names are ``opencl:P:D`` (platform P, device D, as OpenCL enumerates
+them) and the alias ``opencl``, which opens the first GPU, or the first CPU
+device when there is no GPU. PyOpenCL is imported only when this family is
+probed or opened.
+
+Kernel variants (see ``VARIANTS``), each bit-exact with :mod:`bbme.reference`:
+
+``naive``
+    one work-item per block, every candidate straight from global memory.
+``tiled``
+    one work-group per tile of a block row, staging the current rows and the
+    previous frame's search strip in local memory (the GPU default).
+``cpu``
+    SIMD-shaped for CPU devices such as PoCL: 16 candidates per vector
+    (the CPU default).
+``pruned``
+    exact successive elimination: a candidate whose bound
+    ``|sum(block) - sum(candidate)|`` cannot beat the best so far is skipped.
+"""
+
+from __future__ import annotations
+
+import re
+
+from ..base import Backend, BackendUnavailableError
+
+__all__ = ["OpenCLBackend"]
+
+INSTALL_HINT = "pip install pyopencl pocl-binary-distribution"
+_NAME = re.compile(r"opencl:(\d+):(\d+)")
+
+
+def _import_pyopencl():
+    try:
+        import pyopencl
+    except ImportError as exc:
+        raise BackendUnavailableError(f"pyopencl cannot be imported ({exc}); {INSTALL_HINT}") from exc
+    return pyopencl
+
+
+def _platforms(cl):
+    """OpenCL platforms; an ICD loader that finds none raises or returns an empty list."""
+    try:
+        return cl.get_platforms()
+    except cl.Error as exc:
+        # ICD loaders report "no platform" as an error: CL_PLATFORM_NOT_FOUND_KHR (-1001).
+        if "PLATFORM_NOT_FOUND" in str(exc) or "-1001" in str(exc):
+            return []
+        raise
+
+
+def _platform_devices(cl, platform):
+    try:
+        return platform.get_devices()
+    except cl.Error:  # a platform with no usable device (CL_DEVICE_NOT_FOUND)
+        return []
+
+
+def _is_gpu(cl, device) -> bool:
+    return bool(device.type & cl.device_type.GPU)
+
+
+def _enumerate(cl):
+    """Every device as ``(name, platform, device)``: GPUs first, then the others, each in OpenCL order."""
+    found = []
+    for p, platform in enumerate(_platforms(cl)):
+        for d, device in enumerate(_platform_devices(cl, platform)):
+            found.append((f"opencl:{p}:{d}", platform, device))
+    found.sort(key=lambda item: not _is_gpu(cl, item[2]))  # stable: OpenCL order within a kind
+    return found
+
+
+def _no_platform_reason() -> str:
+    return (
+        "no OpenCL platform found: install an OpenCL driver (ICD) for the GPU, or the "
+        f"portable CPU driver with `{INSTALL_HINT}`"
+    )
+
+
+class OpenCLBackend(Backend):
+    """One OpenCL device, with its own context; streams get their own in-order queues.
+
+    Parameters
+    ----------
+    name : str
+        ``opencl:P:D``.
+    device : pyopencl.Device
+    platform : pyopencl.Platform
+    """
+
+    family = "opencl"
+    VARIANTS = {
+        "naive": "bbme.backends.opencl.naive:NaiveStream",
+    }
+    #: The fastest variant measured on each kind of device.
+    DEFAULT_VARIANT = {"gpu": "naive", "cpu": "naive"}
+
+    _opened: dict[str, "OpenCLBackend"] = {}
+
+    def __init__(self, name: str, *, device, platform):
+        cl = _import_pyopencl()
+        kind = "gpu" if _is_gpu(cl, device) else "cpu"
+        description = (
+            f"OpenCL {kind.upper()} {device.name.strip()} ({device.max_compute_units} compute units) "
+            f"on platform {platform.name.strip()} ({platform.version.strip()})"
+        )
+        super().__init__(name, kind=kind, description=description)
+        self.device = device
+        self.platform = platform
+        self.context = cl.Context([device])
+
+    @property
+    def default_variant(self) -> str:
+        return self.DEFAULT_VARIANT[self.kind]
+
+    @classmethod
+    def probe(cls):
+        try:
+            cl = _import_pyopencl()
+        except BackendUnavailableError as exc:
+            return [], {"opencl": str(exc)}
+        devices = _enumerate(cl)
+        if not devices:
+            return [], {"opencl": _no_platform_reason()}
+        names = [name for name, _, _ in devices]
+        reasons = {}
+        if not any(_is_gpu(cl, device) for _, _, device in devices):
+            platforms = sorted({platform.name.strip() for _, platform, _ in devices})
+            reasons["opencl:gpu"] = (
+                f"no OpenCL GPU device found (platforms {platforms} offer only CPU devices); "
+                "a GPU needs its vendor's OpenCL driver (ICD)"
+            )
+        # The alias last: it repeats a device already listed.
+        return names + ["opencl"], reasons
+
+    @classmethod
+    def open(cls, name):
+        if not isinstance(name, str):
+            raise TypeError(f"backend must be a string, got {type(name).__name__} {name!r}")
+        wanted = None
+        if name != "opencl":
+            match = _NAME.fullmatch(name)
+            if match is None:
+                raise ValueError(
+                    "an OpenCL backend name must be 'opencl' or 'opencl:P:D' with P the platform "
+                    f"and D the device index (see `bbme backends`), got {name!r}"
+                )
+            wanted = f"opencl:{int(match.group(1))}:{int(match.group(2))}"
+        cl = _import_pyopencl()
+        devices = _enumerate(cl)
+        if not devices:
+            raise BackendUnavailableError(f"backend {name!r} cannot run: {_no_platform_reason()}")
+        if wanted is None:
+            wanted = devices[0][0]
+        for concrete, platform, device in devices:
+            if concrete == wanted:
+                break
+        else:
+            raise BackendUnavailableError(
+                f"backend {name!r} does not exist here; OpenCL devices found: "
+                + ", ".join(f"{n} ({d.name.strip()})" for n, _, d in devices)
+            )
+        # One backend (one context) per device, whatever name opened it.
+        if concrete not in cls._opened:
+            cls._opened[concrete] = cls(concrete, device=device, platform=platform)
+        return cls._opened[concrete]

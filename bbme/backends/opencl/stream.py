@@ -1,0 +1,324 @@
+"""What every OpenCL variant shares: the program cache, the buffers and every step but the search.
+
+A variant is a subclass of :class:`OpenCLStream` naming its match program
+(``MATCH_SOURCE``, ``MATCH_KERNEL``) and, where it needs them, extra defines,
+padding of the processed frames, a local size, or extra per-frame buffers.
+
+Device state of a stream of ``batch`` independent streams, all allocated when
+the stream is opened (nothing is allocated per frame):
+
+* ``frames``: the uploaded input frames, (batch, H, W[, 3]) uint8;
+* two processed grey buffers, (batch, PROC_H, PITCH) uint8, pixel ``x`` of a
+  row at column ``PAD + x``; :meth:`~OpenCLStream.advance` swaps their roles;
+* ``motion`` and ``cost`` (batch, GRID_H, GRID_W) int32, ``mask`` and
+  ``motion_image`` (batch, GRID_H, GRID_W) uint8;
+* ``small``: per stream one int32 record of histogram, threshold, projection,
+  column top and bottom (the layout of ``opencl_common.cl``), so that the
+  results that always come back come back in one read.
+"""
+
+from __future__ import annotations
+
+import functools
+import weakref
+from importlib import resources
+from typing import ClassVar
+
+import numpy as np
+import pyopencl as cl
+
+from ...params import check_int
+from ...result import StepOutputs
+from ..base import Stream
+
+__all__ = ["OpenCLStream", "build_program", "kernel_source", "round_up", "fit_local_size"]
+
+#: Prepended to every program: the geometry macros and the tie-break helpers.
+COMMON_SOURCE = "opencl_common.cl"
+PIPELINE_SOURCE = "opencl_pipeline.cl"
+
+# context -> {(source files, build options): built program}; a program is built once per
+# context, source and geometry, and forgotten with its context.
+_PROGRAMS: "weakref.WeakKeyDictionary[cl.Context, dict]" = weakref.WeakKeyDictionary()
+
+
+@functools.lru_cache(maxsize=None)
+def kernel_source(filename: str) -> str:
+    """The text of ``filename`` in :mod:`bbme.kernels` (works from a wheel as from a checkout)."""
+    return resources.files("bbme.kernels").joinpath(filename).read_text(encoding="utf-8")
+
+
+def build_options(defines: dict[str, int]) -> tuple[str, ...]:
+    """``-D NAME=value`` for each define, sorted so that equal geometries give equal options."""
+    return tuple(f"-D{name}={int(value)}" for name, value in sorted(defines.items()))
+
+
+def build_program(context: cl.Context, filename: str, defines: dict[str, int]) -> cl.Program:
+    """The program of ``opencl_common.cl`` + ``filename`` built with ``defines``, from the cache.
+
+    Raises
+    ------
+    RuntimeError
+        If the device compiler rejects the program; the message carries its log.
+    """
+    options = build_options(defines)
+    programs = _PROGRAMS.setdefault(context, {})
+    key = (filename, options)
+    if key not in programs:
+        source = kernel_source(COMMON_SOURCE) + "\n" + kernel_source(filename)
+        try:
+            programs[key] = cl.Program(context, source).build(options=list(options))
+        except cl.RuntimeError as exc:
+            raise RuntimeError(f"building OpenCL program {filename} with {' '.join(options)} failed: {exc}") from exc
+    return programs[key]
+
+
+def cached_program_count(context: cl.Context) -> int:
+    """How many programs are cached for ``context``."""
+    return len(_PROGRAMS.get(context, {}))
+
+
+def round_up(value: int, multiple: int) -> int:
+    return -(-value // multiple) * multiple
+
+
+def fit_local_size(device: cl.Device, wanted: tuple[int, ...], limit: int | None = None) -> tuple[int, ...]:
+    """``wanted`` shrunk (largest dimension halved first) to what ``device`` accepts."""
+    limit = min(device.max_work_group_size, limit or device.max_work_group_size)
+    sizes = [max(1, min(w, m)) for w, m in zip(wanted, device.max_work_item_sizes)]
+    while int(np.prod(sizes)) > limit:
+        largest = int(np.argmax(sizes))
+        sizes[largest] = max(1, sizes[largest] // 2)
+    return tuple(sizes)
+
+
+class Launch:
+    """One kernel with its arguments bound, and its NDRange."""
+
+    def __init__(self, kernel: cl.Kernel, global_size: tuple[int, ...], local_size: tuple[int, ...] | None):
+        self.kernel = kernel
+        self.local_size = local_size
+        self.global_size = tuple(global_size) if local_size is None else tuple(
+            round_up(g, l) for g, l in zip(global_size, local_size))
+
+    def enqueue(self, queue: cl.CommandQueue) -> None:
+        cl.enqueue_nd_range_kernel(queue, self.kernel, self.global_size, self.local_size)
+
+
+class OpenCLStream(Stream):
+    """``batch`` streams of one geometry on one OpenCL device (see the module docstring).
+
+    Subclasses set ``MATCH_SOURCE`` and ``MATCH_KERNEL`` and may override
+    :meth:`frame_padding`, :meth:`match_defines`, :meth:`match_local_size`,
+    :meth:`match_global_size` and :meth:`match_arguments`.
+    """
+
+    #: File in :mod:`bbme.kernels` holding the match kernel, and the kernel's name.
+    MATCH_SOURCE: ClassVar[str] = ""
+    MATCH_KERNEL: ClassVar[str] = ""
+
+    def __init__(self, backend, geometry, batch=1):
+        batch = check_int("batch", batch, minimum=1)
+        super().__init__(backend, geometry, batch)
+        g = geometry
+        self.device: cl.Device = backend.device
+        self.context: cl.Context = backend.context
+        self.queue = cl.CommandQueue(self.context, self.device)
+        self.is_gpu = backend.kind == "gpu"
+        #: Offsets beyond proc_width - S never fit in the frame, so no kernel looks further.
+        self.search_extent = min(g.search_range, g.proc_width - g.block_size)
+        pad_left, pad_right = self.frame_padding()
+        self.pad = pad_left
+        self.pitch = round_up(pad_left + g.proc_width + pad_right, 64)
+        self._closed = False
+        self._buffers: list[cl.Buffer] = []
+        self._pending_upload = None
+        self._slot = 0  # the processed buffer that receives the current frame
+
+        grid = batch * g.grid_height * g.grid_width
+        self.small_size = g.bins + 1 + 3 * g.grid_width
+        self.frames_buffer = self.allocate(batch * g.height * g.width * g.channels, zero=False)
+        self.processed = [self.allocate(batch * g.proc_height * self.pitch) for _ in range(2)]
+        self.motion = self.allocate(4 * grid)
+        self.cost = self.allocate(4 * grid)
+        self.mask = self.allocate(grid)
+        self.motion_image = self.allocate(grid)
+        self.small = self.allocate(4 * batch * self.small_size)
+        shape = (batch, g.grid_height, g.grid_width)
+        self._host = {
+            "small": np.zeros((batch, self.small_size), np.int32),
+            "motion": np.zeros(shape, np.int32),
+            "cost": np.zeros(shape, np.int32),
+            "mask": np.zeros(shape, np.uint8),
+            "motion_image": np.zeros(shape, np.uint8),
+        }
+        self.allocate_extra()
+        self._build_pipeline()
+        self._build_match()
+        self.queue.finish()
+
+    # -- hooks for variants -------------------------------------------------------------
+    def frame_padding(self) -> tuple[int, int]:
+        """Columns of padding left and right of each processed row (kept zero)."""
+        return 0, 0
+
+    def allocate_extra(self) -> None:
+        """Allocate buffers a variant needs besides the shared ones (use :meth:`allocate`)."""
+
+    def match_defines(self) -> dict[str, int]:
+        """Defines of the match program beyond the geometry."""
+        return {}
+
+    def match_local_size(self) -> tuple[int, int, int]:
+        return fit_local_size(self.device, (16, 4, 1) if self.is_gpu else (8, 1, 1))
+
+    def match_global_size(self) -> tuple[int, int, int]:
+        g = self.geometry
+        return g.grid_width, g.grid_height, self.batch
+
+    def match_arguments(self, previous: int, current: int) -> tuple:
+        """Arguments of the match kernel when slot ``previous`` holds the previous frame."""
+        return self.processed[previous], self.processed[current], self.motion, self.cost
+
+    # -- construction -------------------------------------------------------------------
+    def allocate(self, nbytes: int, *, zero: bool = True) -> cl.Buffer:
+        """A device buffer of ``nbytes`` (at least 1), zero-filled unless ``zero`` is False."""
+        buffer = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, size=max(1, int(nbytes)))
+        if zero:
+            cl.enqueue_fill_buffer(self.queue, buffer, np.uint8(0), 0, buffer.size)
+        self._buffers.append(buffer)
+        return buffer
+
+    def geometry_defines(self) -> dict[str, int]:
+        g = self.geometry
+        return {
+            "HEIGHT": g.height, "WIDTH": g.width, "CHANNELS": g.channels, "SCALE": g.scale,
+            "PROC_H": g.proc_height, "PROC_W": g.proc_width, "PITCH": self.pitch, "PAD": self.pad,
+            "BLOCK_SIZE": g.block_size, "SEARCH_RANGE": g.search_range, "SEARCH_EXTENT": self.search_extent,
+            "GRID_H": g.grid_height, "GRID_W": g.grid_width, "BINS": g.bins,
+        }
+
+    def _build_pipeline(self) -> None:
+        g, device = self.geometry, self.device
+        tile = fit_local_size(device, (min(32, g.grid_width), min(4, g.grid_height), 1))
+        threshold_group = 1
+        while threshold_group * 2 <= min(64, device.max_work_group_size):
+            threshold_group *= 2
+        pre_pixels = 1 if self.is_gpu else 64
+        defines = dict(self.geometry_defines(), PRE_PIXELS=pre_pixels, TILE_X=tile[0], TILE_Y=tile[1],
+                       THRESHOLD_GROUP=threshold_group)
+        program = build_program(self.context, PIPELINE_SOURCE, defines)
+
+        def launch(name, args, global_size, local_size):
+            kernel = cl.Kernel(program, name)
+            kernel.set_args(*args)
+            return Launch(kernel, global_size, local_size)
+
+        pre_global = (-(-g.proc_width // pre_pixels), g.grid_height * g.block_size, self.batch)
+        pre_local = fit_local_size(device, (64, 1, 1) if self.is_gpu else (min(pre_global[0], 8), 1, 1))
+        self._preprocess = [
+            launch("preprocess", (self.frames_buffer, self.processed[slot]), pre_global, pre_local)
+            for slot in (0, 1)
+        ]
+        grid_global = (g.grid_width, g.grid_height, self.batch)
+        self._reduce = [
+            launch("reduce_clear", (self.small,), (max(g.bins, g.grid_width), self.batch), None),
+            launch("reduce_histogram", (self.motion, self.motion_image, self.small), grid_global, tile),
+            launch("reduce_threshold", (self.small,), (threshold_group, self.batch), (threshold_group, 1)),
+            launch("reduce_mask", (self.motion, self.mask, self.small), grid_global, tile),
+        ]
+
+    def _build_match(self) -> None:
+        program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
+        local = self.match_local_size()
+        self._match = []
+        for current in (0, 1):
+            kernel = cl.Kernel(program, self.MATCH_KERNEL)
+            kernel.set_args(*self.match_arguments(1 - current, current))
+            self._match.append(Launch(kernel, self.match_global_size(), local))
+
+    # -- steps --------------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"this {self.backend.name} stream was closed")
+
+    def upload(self, frames):
+        self._check_open()
+        expected = (self.batch,) + self.geometry.frame_shape
+        if not isinstance(frames, np.ndarray):
+            raise TypeError(f"frames must be a numpy.ndarray, got {type(frames).__name__}")
+        if frames.dtype != np.uint8:
+            raise TypeError(f"frames must have dtype uint8, got {frames.dtype}")
+        if frames.shape != expected:
+            raise ValueError(f"frames must have shape {expected}, got {frames.shape}")
+        frames = np.ascontiguousarray(frames)
+        cl.enqueue_copy(self.queue, self.frames_buffer, frames, is_blocking=False)
+        self._pending_upload = frames  # the host array must outlive the asynchronous copy
+
+    def preprocess(self):
+        self._check_open()
+        self._preprocess[self._slot].enqueue(self.queue)
+
+    def match(self):
+        self._check_open()
+        self._match[self._slot].enqueue(self.queue)
+
+    def reduce(self):
+        self._check_open()
+        for launch in self._reduce:
+            launch.enqueue(self.queue)
+
+    def download(self, maps):
+        self._check_open()
+        host = self._host
+        names = ("small", "motion", "cost", "mask", "motion_image") if maps else ("small",)
+        buffers = {"small": self.small, "motion": self.motion, "cost": self.cost, "mask": self.mask,
+                   "motion_image": self.motion_image}
+        for name in names:
+            cl.enqueue_copy(self.queue, host[name], buffers[name], is_blocking=False)
+        self.synchronize()
+        g = self.geometry
+        bins, w = g.bins, g.grid_width
+        outputs = []
+        for b in range(self.batch):
+            record = host["small"][b]
+            outputs.append(StepOutputs(
+                histogram=record[:bins].copy(),
+                threshold=int(record[bins]),
+                projection=record[bins + 1:bins + 1 + w].copy(),
+                column_top=record[bins + 1 + w:bins + 1 + 2 * w].copy(),
+                column_bottom=record[bins + 1 + 2 * w:bins + 1 + 3 * w].copy(),
+                motion=host["motion"][b].copy() if maps else None,
+                cost=host["cost"][b].copy() if maps else None,
+                mask=host["mask"][b].astype(bool) if maps else None,
+                motion_image=host["motion_image"][b].copy() if maps else None,
+            ))
+        return outputs
+
+    def advance(self):
+        self._check_open()
+        self._slot = 1 - self._slot
+
+    def synchronize(self):
+        self._check_open()
+        self.queue.finish()
+        self._pending_upload = None
+
+    def memory(self):
+        if self._closed:
+            return {"device": 0, "host": 0}
+        return {
+            "device": sum(buffer.size for buffer in self._buffers),
+            "host": sum(array.nbytes for array in self._host.values()),
+        }
+
+    def close(self):
+        if self._closed:
+            return
+        self.queue.finish()
+        self._preprocess = self._match = self._reduce = []  # the kernels hold the buffers
+        for buffer in self._buffers:
+            buffer.release()
+        self._buffers.clear()
+        self._pending_upload = None
+        self._closed = True

@@ -1,0 +1,32 @@
+/* Step 4, the straightforward way: one work-item per (stream, block) searches every
+ * candidate in tie-break order straight from global memory.
+ * NDRange: (GRID_W rounded up, GRID_H rounded up, batch). */
+__kernel void match_naive(__global const uchar *restrict prev, __global const uchar *restrict cur,
+                          __global int *restrict motion, __global int *restrict cost)
+{
+    const int bx = get_global_id(0), by = get_global_id(1), b = get_global_id(2);
+    if (bx >= GRID_W || by >= GRID_H)
+        return;
+    const int x0 = bx * BLOCK_SIZE;
+    const size_t row0 = b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
+    __global const uchar *block = cur + row0 + x0;
+    int best_cost = INT_MAX, best_motion = 0;
+    /* Candidates in increasing rank, keeping strict improvements: the lowest rank wins ties. */
+    for (int rank = 0; rank < CANDIDATES; ++rank) {
+        const int m = motion_of_rank(rank);
+        if (!offset_fits(x0, -m))
+            continue;
+        __global const uchar *candidate = prev + row0 + x0 - m;
+        int sad = 0;
+        for (int r = 0; r < BLOCK_SIZE; ++r)
+            for (int i = 0; i < BLOCK_SIZE; ++i)
+                sad += abs_diff(block[r * PITCH + i], candidate[r * PITCH + i]);
+        if (sad < best_cost) {
+            best_cost = sad;
+            best_motion = m;
+        }
+    }
+    const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
+    motion[at] = best_motion;
+    cost[at] = best_cost;
+}

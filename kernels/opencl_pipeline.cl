@@ -1,0 +1,162 @@
+/* Steps 1-2 (grey + downscale) and 5-8 (histogram, threshold, mask, projection) for every
+ * match variant. Every kernel's last NDRange dimension is the stream of the batch.
+ *
+ * Extra defines: PRE_PIXELS (output pixels per preprocess work-item, consecutive in a row).
+ */
+
+/* Grey of one input pixel: OpenCV's 14-bit BT.601 integer formula for BGR, the value for grey. */
+inline uint grey_at(__global const uchar *pixel)
+{
+#if CHANNELS == 3
+    return (1868u * pixel[0] + 9617u * pixel[1] + 4899u * pixel[2] + 8192u) >> 14;
+#else
+    return pixel[0];
+#endif
+}
+
+/* Grey and box-downscale the input frames into a processed buffer.
+ * Only the GRID_H * BLOCK_SIZE rows the block search reads are computed.
+ * NDRange: (ceil(PROC_W / PRE_PIXELS), GRID_H * BLOCK_SIZE, batch). */
+__kernel void preprocess(__global const uchar *restrict frames, __global uchar *restrict processed)
+{
+    const int x_first = get_global_id(0) * PRE_PIXELS;
+    const int y = get_global_id(1);
+    const int b = get_global_id(2);
+    if (y >= GRID_H * BLOCK_SIZE)
+        return;
+    __global const uchar *src = frames + b * INPUT_STRIDE + (size_t)y * SCALE * WIDTH * CHANNELS;
+    __global uchar *dst = processed + b * FRAME_STRIDE + (size_t)y * PITCH + PAD;
+    for (int i = 0; i < PRE_PIXELS; ++i) {
+        const int x = x_first + i;
+        if (x >= PROC_W)
+            break;
+#if SCALE == 1
+        dst[x] = (uchar)grey_at(src + (size_t)x * CHANNELS);
+#else
+        uint sum = 0;
+        for (int dy = 0; dy < SCALE; ++dy) {
+            __global const uchar *row = src + ((size_t)dy * WIDTH + (size_t)x * SCALE) * CHANNELS;
+            for (int dx = 0; dx < SCALE; ++dx)
+                sum += grey_at(row + dx * CHANNELS);
+        }
+        /* Round half up, as the reference's (sum + area // 2) // area. */
+        dst[x] = (uchar)((sum + (SCALE * SCALE) / 2) / (SCALE * SCALE));
+#endif
+    }
+}
+
+/* Reset one stream's small results before the reduction accumulates into them.
+ * NDRange: (>= max(BINS, GRID_W), batch). */
+__kernel void reduce_clear(__global int *restrict small)
+{
+    const int i = get_global_id(0);
+    __global int *rec = small + get_global_id(1) * SMALL_SIZE;
+    if (i < BINS)
+        rec[i] = 0;
+    if (i < GRID_W) {
+        rec[SMALL_PROJECTION + i] = 0;
+        rec[SMALL_TOP + i] = GRID_H;
+        rec[SMALL_BOTTOM + i] = 0;
+    }
+}
+
+/* Steps 5-6: the magnitude image and the histogram of |motion|.
+ * Each work-group counts its tile of blocks in local memory, then adds each non-empty bin
+ * to the stream's histogram with one global atomic.
+ * NDRange: (GRID_W rounded up, GRID_H rounded up, batch), local (TILE_X, TILE_Y, 1). */
+__kernel void reduce_histogram(__global const int *restrict motion, __global uchar *restrict motion_image,
+                               __global int *restrict small)
+{
+    /* |motion| <= SEARCH_EXTENT, so only SEARCH_EXTENT + 1 bins can be hit; the rest stay 0. */
+    __local int counts[SEARCH_EXTENT + 1];
+    const int bx = get_global_id(0), by = get_global_id(1), b = get_global_id(2);
+    const int lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
+    const int group = get_local_size(0) * get_local_size(1);
+    for (int i = lid; i <= SEARCH_EXTENT; i += group)
+        counts[i] = 0;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (bx < GRID_W && by < GRID_H) {
+        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
+        const int magnitude = abs(motion[at]);
+        atomic_inc(&counts[magnitude]);
+#if SEARCH_RANGE > 0
+        motion_image[at] = (uchar)(magnitude * 255 / SEARCH_RANGE);
+#else
+        motion_image[at] = 0;
+#endif
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    __global int *hist = small + b * SMALL_SIZE;
+    for (int i = lid; i <= SEARCH_EXTENT; i += group)
+        if (counts[i])
+            atomic_add(&hist[i], counts[i]);
+}
+
+/* Step 7: the histogram's peak bin, the lowest bin winning ties.
+ * NDRange: (THRESHOLD_GROUP, batch), local (THRESHOLD_GROUP, 1); THRESHOLD_GROUP a power of two. */
+__kernel void reduce_threshold(__global int *restrict small)
+{
+    __local int best_count[THRESHOLD_GROUP];
+    __local int best_bin[THRESHOLD_GROUP];
+    const int lid = get_local_id(0);
+    __global int *rec = small + get_global_id(1) * SMALL_SIZE;
+    int count = -1, bin = BINS;
+    /* Bins beyond SEARCH_EXTENT are empty and can never be the peak of a non-empty grid. */
+    for (int i = lid; i <= SEARCH_EXTENT; i += THRESHOLD_GROUP)
+        if (rec[i] > count) {
+            count = rec[i];
+            bin = i;
+        }
+    best_count[lid] = count;
+    best_bin[lid] = bin;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int step = THRESHOLD_GROUP / 2; step > 0; step >>= 1) {
+        if (lid < step) {
+            const int c = best_count[lid + step], k = best_bin[lid + step];
+            if (c > best_count[lid] || (c == best_count[lid] && k < best_bin[lid])) {
+                best_count[lid] = c;
+                best_bin[lid] = k;
+            }
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lid == 0)
+        rec[SMALL_THRESHOLD] = best_bin[0];
+}
+
+/* Step 8: mask = |motion| > threshold, and per block column the masked count, the first
+ * masked row and one past the last. Partial results per work-group column in local
+ * memory, then one global atomic per column and quantity.
+ * NDRange: (GRID_W rounded up, GRID_H rounded up, batch), local (TILE_X, TILE_Y, 1). */
+__kernel void reduce_mask(__global const int *restrict motion, __global uchar *restrict mask,
+                          __global int *restrict small)
+{
+    __local int column_count[TILE_X];
+    __local int column_top[TILE_X];
+    __local int column_bottom[TILE_X];
+    const int bx = get_global_id(0), by = get_global_id(1), b = get_global_id(2);
+    const int lx = get_local_id(0), ly = get_local_id(1);
+    __global int *rec = small + b * SMALL_SIZE;
+    if (ly == 0) {
+        column_count[lx] = 0;
+        column_top[lx] = GRID_H;
+        column_bottom[lx] = 0;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (bx < GRID_W && by < GRID_H) {
+        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
+        const bool masked = abs(motion[at]) > rec[SMALL_THRESHOLD];
+        mask[at] = masked;
+        if (masked) {
+            atomic_inc(&column_count[lx]);
+            atomic_min(&column_top[lx], by);
+            atomic_max(&column_bottom[lx], by + 1);
+        }
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (ly == 0 && bx < GRID_W && column_count[lx]) {
+        atomic_add(&rec[SMALL_PROJECTION + bx], column_count[lx]);
+        atomic_min(&rec[SMALL_TOP + bx], column_top[lx]);
+        atomic_max(&rec[SMALL_BOTTOM + bx], column_bottom[lx]);
+    }
+}
