@@ -11,6 +11,7 @@ from .backends import BackendUnavailableError, backends, unavailable, variants
 from .detector import BatchDetector, Detector, block_match
 from .params import Params
 from .result import Obstacle, Result
+from .steering import Decision, Steering, steer
 
 __version__ = "0.1.0"
 
