@@ -1,0 +1,152 @@
+"""The ``warp`` backend family: NVIDIA Warp kernels on CUDA GPUs (``warp:cuda:N``) and the CPU (``warp:cpu``).
+
+Warp is imported only when a ``warp`` backend is probed or opened. Each
+variant is a stream class in its own module, listed in
+:attr:`WarpBackend.VARIANTS`; some run on one kind of device only.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import re
+
+from ..base import Backend, BackendUnavailableError
+
+__all__ = ["WarpBackend"]
+
+INSTALL_HINT = "pip install warp-lang"
+_NAME = re.compile(r"warp(?::(?:(cpu)|cuda:(\d+)))?")
+
+
+def _warp():
+    """Import and initialise Warp once, without its start-up banner."""
+    import warp as wp
+
+    wp.config.quiet = True  # older Warp releases
+    if hasattr(wp, "LOG_WARNING"):
+        wp.config.log_level = wp.LOG_WARNING
+    wp.init()
+    return wp
+
+
+def _cuda_reason(wp) -> str:
+    """Why Warp sees no CUDA device, in words."""
+    runtime = getattr(getattr(getattr(wp, "_src", None), "context", None), "runtime", None)
+    if runtime is not None:
+        if not getattr(runtime, "is_cuda_enabled", True):
+            return "this Warp build has no CUDA support; install a CUDA build of warp-lang"
+        driver = getattr(runtime, "driver_version", ())
+        if driver is None:
+            return "the NVIDIA CUDA driver was not found or failed to initialise (no GPU, or no driver installed)"
+        minimum = getattr(runtime, "min_driver_version", None)
+        if driver and minimum and driver < minimum:
+            return (f"the CUDA driver {driver[0]}.{driver[1]} is older than the {minimum[0]}.{minimum[1]} "
+                    f"this Warp build needs; update the NVIDIA driver")
+    return "the CUDA driver found no CUDA device"
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            for line in info:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown CPU"
+
+
+class WarpBackend(Backend):
+    """One Warp device. ``device`` is the ``warp.Device``."""
+
+    family = "warp"
+    #: Every variant, fastest first; :meth:`variants` lists those this device runs.
+    VARIANTS = {
+        "graph": "bbme.backends.warp.graph:GraphStream",
+        "split": "bbme.backends.warp.split:SplitStream",
+        "pruned": "bbme.backends.warp.pruned:PrunedStream",
+        "tiled": "bbme.backends.warp.tiled:TiledStream",
+        "naive": "bbme.backends.warp.naive:NaiveStream",
+    }
+    CUDA_ONLY = frozenset({"graph"})
+    CPU_ONLY = frozenset({"split"})
+    #: The default variant per kind of device: the fastest there.
+    DEFAULTS = {"gpu": "graph", "cpu": "split"}
+
+    def __init__(self, name: str, *, kind: str, description: str, device):
+        super().__init__(name, kind=kind, description=description)
+        self.device = device
+
+    @classmethod
+    def probe(cls):
+        try:
+            wp = _warp()
+        except ImportError as exc:
+            reason = f"Warp is not installed ({exc}); {INSTALL_HINT}"
+            return [], {"warp:cuda:N": reason, "warp:cpu": reason}
+        names = [f"warp:{d.alias}" for d in wp.get_cuda_devices()]
+        unavailable = {}
+        if not names:
+            unavailable["warp:cuda:N"] = _cuda_reason(wp)
+        if wp.is_cpu_available():
+            names.append("warp:cpu")
+        else:
+            unavailable["warp:cpu"] = (
+                "this Warp installation lacks its CPU compiler (warp/bin/warp-clang); "
+                f"reinstall the full build: {INSTALL_HINT}"
+            )
+        return names, unavailable
+
+    @classmethod
+    def open(cls, name: str) -> "WarpBackend":
+        if not isinstance(name, str):
+            raise TypeError(f"backend must be a string, got {type(name).__name__} {name!r}")
+        match = _NAME.fullmatch(name)
+        if match is None:
+            raise ValueError(f"backend must be 'warp', 'warp:cpu' or 'warp:cuda:N' (N a device number), got {name!r}")
+        names, unavailable = cls.probe()
+        if name == "warp":
+            if not names:
+                raise BackendUnavailableError(
+                    "no Warp device can run here: " + "; ".join(f"{k}: {v}" for k, v in unavailable.items()))
+            name = names[0]
+            match = _NAME.fullmatch(name)
+        if name not in names:
+            if match.group(1):
+                reason = unavailable.get("warp:cpu", "Warp reports no CPU device")
+            else:
+                cuda = [n for n in names if n.startswith("warp:cuda:")]
+                reason = (f"this machine has {len(cuda)} CUDA device(s): {', '.join(cuda)}" if cuda
+                          else unavailable.get("warp:cuda:N", "no CUDA device"))
+            raise BackendUnavailableError(f"backend {name!r} is unavailable: {reason}")
+        import warp as wp
+
+        device = wp.get_device(name.split(":", 1)[1])
+        if device.is_cuda:
+            memory = getattr(device, "total_memory", 0) / 2**30
+            description = (f"{device.name} ({device.alias}, sm_{device.arch}, {memory:.0f} GiB), "
+                           f"Warp {wp.__version__}")
+            kind = "gpu"
+        else:
+            description = f"CPU: {_cpu_model()}, {os.cpu_count()} logical cores, Warp {wp.__version__} (LLVM)"
+            kind = "cpu"
+        return cls(name, kind=kind, description=description, device=device)
+
+    def variants(self) -> list[str]:
+        excluded = self.CPU_ONLY if self.kind == "gpu" else self.CUDA_ONLY
+        return [v for v in self.VARIANTS if v not in excluded]
+
+    @property
+    def default_variant(self) -> str:
+        return self.DEFAULTS[self.kind]
+
+    def resolve_variant(self, variant: str | None) -> str:
+        variant = super().resolve_variant(variant)
+        if variant not in self.variants():
+            where = "CUDA devices" if variant in self.CUDA_ONLY else "the CPU"
+            raise ValueError(
+                f"variant must be one of {self.variants()} for backend {self.name!r}, got {variant!r} "
+                f"(it runs on {where} only)"
+            )
+        return variant

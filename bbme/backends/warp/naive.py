@@ -1,0 +1,27 @@
+"""The ``naive`` variant: one thread per (stream, block), straight from global memory."""
+
+from __future__ import annotations
+
+from .stream import WarpStream
+
+
+class NaiveStream(WarpStream):
+    """Exhaustive search as written in :func:`bbme.reference.block_match`, one block per thread."""
+
+    def __init__(self, backend, geometry, batch=1):
+        from bbme.kernels import warp_naive
+
+        self._match_kernel = warp_naive.match_naive
+        super().__init__(backend, geometry, batch)
+
+    def _kernel_modules(self):
+        return [*super()._kernel_modules(), (self._match_kernel.module, None)]
+
+    def _match_kernels(self) -> None:
+        g = self.geometry
+        self._launch_rows(self._match_kernel, g.grid_height, g.grid_width,
+                          [self._previous, self._current, self._maps, g.block_size, self.reach, g.proc_width])
+
+    def match(self) -> None:
+        self._check_open()
+        self._match_kernels()

@@ -1,0 +1,50 @@
+"""The ``pruned`` variant: exhaustive search with x264-style exact pruning by block sums."""
+
+from __future__ import annotations
+
+from .stream import WarpStream
+
+
+class PrunedStream(WarpStream):
+    """Skips candidates whose block-sum bound cannot beat the best SAD (see :mod:`bbme.kernels.warp_pruned`).
+
+    Besides the base buffers it keeps, per processed-frame buffer, the sums
+    of every S x S window along each block row ((batch, grid_h, PW - S + 1)
+    int32), computed when the frame is preprocessed and swapped with it by
+    :meth:`advance`, plus one (batch, grid_h, PW) int32 scratch of column sums.
+    """
+
+    def __init__(self, backend, geometry, batch=1):
+        from bbme.kernels import warp_pruned
+
+        self._match_kernel = warp_pruned.match_pruned
+        super().__init__(backend, geometry, batch)
+
+    def _allocate(self) -> None:
+        g, wp = self.geometry, self._wp
+        windows = g.proc_width - g.block_size + 1
+        self._columns = self._device_array("column_sums", (self.batch, g.grid_height, g.proc_width), wp.int32)
+        self._sums = [self._device_array(f"window_sums{i}", (self.batch, g.grid_height, windows), wp.int32)
+                      for i in range(2)]
+
+    def _kernel_modules(self):
+        return [*super()._kernel_modules(), (self._match_kernel.module, None)]
+
+    def _preprocess_kernels(self, slot: int) -> None:
+        super()._preprocess_kernels(slot)
+        g, common = self.geometry, self._common
+        sums = self._sums[slot]
+        self._launch_rows(common.column_sums, g.grid_height, g.proc_width,
+                          [self._proc[slot], self._columns, g.block_size])
+        self._launch_rows(common.window_sums, g.grid_height, g.proc_width - g.block_size + 1,
+                          [self._columns, sums, g.block_size])
+
+    def _match_kernels(self) -> None:
+        g = self.geometry
+        self._launch_rows(self._match_kernel, g.grid_height, g.grid_width,
+                          [self._previous, self._current, self._sums[1 - self._cur], self._sums[self._cur],
+                           self._maps, g.block_size, self.reach, g.proc_width])
+
+    def match(self) -> None:
+        self._check_open()
+        self._match_kernels()

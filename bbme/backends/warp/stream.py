@@ -1,0 +1,243 @@
+"""The stream every Warp variant shares: buffers, upload, preprocess, reduce, download.
+
+A variant subclasses :class:`WarpStream` and implements :meth:`match` (and,
+where it needs more per-frame state, :meth:`preprocess` and :meth:`advance`).
+Everything a stream needs is allocated and compiled when it is opened;
+processing a frame allocates nothing on the device or the host.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...params import check_int
+from ...result import StepOutputs
+from ..base import Stream
+
+
+class WarpStream(Stream):
+    """Device state of ``batch`` streams on one Warp device.
+
+    Device buffers (``frames`` is (batch, H, W, channels); grey input has one channel)::
+
+        frames      (batch, H, W, C) uint8        the uploaded input frames
+        proc[0..1]  (batch, PH, PW) uint8         processed frames; ``advance`` swaps their roles
+        maps        (batch, 4, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image
+        summary     (batch, L) int32              threshold, projection, column extents, histogram
+
+    On CUDA the input goes through a pinned host staging buffer and results
+    come back into pinned host mirrors of ``summary`` and ``maps``.
+    """
+
+    #: Threads per CUDA thread block of the two reduction passes (the CPU runs one lane per block).
+    ROW_THREADS = 64
+    COLUMN_THREADS = 32
+
+    def __init__(self, backend, geometry, batch=1):
+        batch = check_int("batch", batch, minimum=1)
+        super().__init__(backend, geometry, batch)
+        import warp as wp
+
+        from bbme.kernels import warp_common, warp_reduce
+
+        self._wp = wp
+        self._common = warp_common
+        self.device = backend.device
+        self.is_cuda = bool(self.device.is_cuda)
+        self.closed = False
+        g = geometry
+        dev = self.device
+        #: Largest useful offset: no candidate further than PW - S from its block lies inside the frame.
+        self.reach = min(g.search_range, g.proc_width - g.block_size)
+        self._frames_shape = (batch, g.height, g.width, g.channels)
+        self._input_shape = (batch, *g.frame_shape)
+        self._hist_offset = 1 + 3 * g.grid_width
+        summary_len = warp_reduce.summary_width(g.grid_width, g.bins)
+
+        self._device_arrays = {}
+        self._host_arrays = {}
+        self._frames = self._device_array("frames", self._frames_shape, wp.uint8)
+        self._proc = [self._device_array(f"proc{i}", (batch, g.proc_height, g.proc_width), wp.uint8)
+                      for i in range(2)]
+        self._cur = 0  # index in _proc of the current frame; the other is the previous one
+        self._maps = self._device_array("maps", (batch, 4, g.grid_height, g.grid_width), wp.int32)
+        self._summary = self._device_array("summary", (batch, summary_len), wp.int32)
+
+        if self.is_cuda:
+            self._staging = self._host_array("staging", self._frames_shape, wp.uint8)
+            self._summary_host = self._host_array("summary", (batch, summary_len), wp.int32)
+            self._maps_host = self._host_array("maps", (batch, 4, g.grid_height, g.grid_width), wp.int32)
+            self._stream = wp.get_stream(dev)
+            self._staged = wp.Event(dev)  # recorded after each upload's copy out of the staging buffer
+            self._staged_pending = False
+            self._input_view = self._staging.numpy()
+        else:
+            self._summary_host, self._maps_host = self._summary, self._maps
+            self._input_view = self._frames.numpy()
+        self._summary_view = self._summary_host.numpy()
+        self._maps_view = self._maps_host.numpy()
+
+        self._rows_kernel = warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(g.bins))
+        self._columns_kernel = warp_reduce.reduce_columns_kernel()
+        self._allocate()
+        self._load()
+
+    # -- set-up hooks ------------------------------------------------------
+    def _allocate(self) -> None:
+        """Allocate a variant's extra buffers (with :meth:`_device_array`)."""
+
+    def _kernel_modules(self) -> list[tuple[object, int | None]]:
+        """``(warp module, block_dim)`` pairs to compile at open; ``None`` is Warp's default."""
+        return [
+            (self._common.preprocess.module, None),
+            (self._rows_kernel.module, self.ROW_THREADS),
+            (self._columns_kernel.module, self.COLUMN_THREADS),
+        ]
+
+    def _load(self) -> None:
+        # Compile (or fetch from Warp's kernel cache) now, never inside process().
+        for module, block_dim in self._kernel_modules():
+            self._wp.load_module(module, device=self.device, block_dim=self._threads(block_dim))
+
+    def _device_array(self, name, shape, dtype):
+        array = self._wp.zeros(shape, dtype=dtype, device=self.device)
+        self._device_arrays[name] = array
+        return array
+
+    def _host_array(self, name, shape, dtype):
+        array = self._wp.zeros(shape, dtype=dtype, device="cpu", pinned=True)
+        self._host_arrays[name] = array
+        return array
+
+    def _threads(self, block_dim: int | None) -> int | None:
+        """CUDA block size for a launch; the CPU always runs one lane per block."""
+        if block_dim is None:
+            return None
+        return block_dim if self.is_cuda else 1
+
+    # -- launching ---------------------------------------------------------
+    def _launch_rows(self, kernel, rows: int, columns: int, inputs: list) -> None:
+        """Launch a ``row0``-first kernel over (batch, rows, columns)."""
+        self._wp.launch(kernel, dim=(self.batch, rows, columns), inputs=[0, *inputs], device=self.device)
+
+    @property
+    def _current(self):
+        return self._proc[self._cur]
+
+    @property
+    def _previous(self):
+        return self._proc[1 - self._cur]
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError(f"this {type(self).__name__} of backend {self.backend.name!r} is closed")
+
+    # -- steps -------------------------------------------------------------
+    def upload(self, frames: np.ndarray) -> None:
+        """Copy ``frames`` (batch, H, W) or (batch, H, W, 3) uint8 to the device (only the frames)."""
+        self._check_open()
+        if not isinstance(frames, np.ndarray):
+            raise TypeError(f"frames must be a numpy.ndarray of uint8, got {type(frames).__name__}")
+        if frames.dtype != np.uint8:
+            raise TypeError(f"frames must have dtype uint8, got {frames.dtype}")
+        if frames.shape != self._input_shape:
+            raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
+        frames = frames.reshape(self._frames_shape)
+        if self.is_cuda:
+            if self._staged_pending:
+                # The previous upload's copy may still be reading the staging buffer.
+                self._wp.synchronize_event(self._staged)
+            np.copyto(self._input_view, frames)
+            self._wp.copy(self._frames, self._staging)
+            self._stream.record_event(self._staged)
+            self._staged_pending = True
+        else:
+            np.copyto(self._input_view, frames)
+
+    def _preprocess_kernels(self, slot: int) -> None:
+        """Preprocess the uploaded frames into processed-frame buffer ``slot``."""
+        g = self.geometry
+        self._launch_rows(self._common.preprocess, g.proc_height, g.proc_width,
+                          [self._frames, self._proc[slot], g.channels, g.scale])
+
+    def preprocess(self) -> None:
+        self._check_open()
+        self._preprocess_kernels(self._cur)
+
+    def reduce(self) -> None:
+        self._check_open()
+        self._reduce_kernels()
+
+    def _reduce_kernels(self) -> None:
+        g, wp = self.geometry, self._wp
+        self._summary.zero_()
+        wp.launch_tiled(self._rows_kernel, dim=(self.batch, g.grid_height),
+                        inputs=[self._maps, self._summary, g.grid_width, g.search_range, self._hist_offset],
+                        block_dim=self._threads(self.ROW_THREADS), device=self.device)
+        wp.launch_tiled(self._columns_kernel, dim=(self.batch, g.grid_width),
+                        inputs=[self._maps, self._summary, g.grid_height, g.grid_width, g.bins, self._hist_offset],
+                        block_dim=self._threads(self.COLUMN_THREADS), device=self.device)
+
+    def download(self, maps: bool) -> list[StepOutputs]:
+        """Wait for the device; return the small results, and the maps when ``maps`` is true."""
+        self._check_open()
+        wp = self._wp
+        if self.is_cuda:
+            wp.copy(self._summary_host, self._summary)
+            if maps:
+                wp.copy(self._maps_host, self._maps)
+            wp.synchronize_stream(self._stream)
+        g = self.geometry
+        gw, off = g.grid_width, self._hist_offset
+        outputs = []
+        for b in range(self.batch):
+            row = self._summary_view[b]
+            out = StepOutputs(
+                histogram=row[off:off + g.bins].copy(),
+                threshold=int(row[0]),
+                projection=row[1:1 + gw].copy(),
+                column_top=row[1 + gw:1 + 2 * gw].copy(),
+                column_bottom=row[1 + 2 * gw:1 + 3 * gw].copy(),
+            )
+            if maps:
+                planes = self._maps_view[b]
+                out.motion = planes[0].copy()
+                out.cost = planes[1].copy()
+                out.mask = planes[2].astype(bool)
+                out.motion_image = planes[3].astype(np.uint8)
+            outputs.append(out)
+        return outputs
+
+    def advance(self) -> None:
+        """Swap the roles of the two processed-frame buffers (no copy)."""
+        self._check_open()
+        self._cur = 1 - self._cur
+
+    def synchronize(self) -> None:
+        self._check_open()
+        if self.is_cuda:
+            self._wp.synchronize_stream(self._stream)
+
+    def memory(self) -> dict[str, int]:
+        """Bytes held: ``device`` (Warp arrays on the stream's device, host RAM for
+        ``warp:cpu``) and ``host`` (pinned staging and result buffers, CUDA only)."""
+        return {
+            "device": sum(a.capacity for a in self._device_arrays.values()),
+            "host": sum(a.capacity for a in self._host_arrays.values()),
+        }
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.is_cuda:
+            self._wp.synchronize_stream(self._stream)
+        self._release()
+        self._device_arrays.clear()
+        self._host_arrays.clear()
+        self._frames = self._proc = self._maps = self._summary = None
+        self._summary_host = self._maps_host = None
+        self._input_view = self._summary_view = self._maps_view = None
+        self.closed = True
+
+    def _release(self) -> None:
+        """Release a variant's extra resources (its arrays in the tables go with the base's)."""
