@@ -1,0 +1,102 @@
+"""``bbme bench``: benchmark every backend and kernel variant, print the table, write JSON."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .. import benchmark
+from ..backends import BackendUnavailableError
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    configs = ", ".join(f"{c.name} ({c.label})" for c in benchmark.CONFIGS.values())
+    parser.add_argument("--configs", metavar="NAMES",
+                        help=f"comma-separated configurations (default all; --quick: "
+                             f"{','.join(benchmark.QUICK_CONFIGS)}): {configs}")
+    parser.add_argument("--backends", metavar="NAMES",
+                        help="comma-separated backend names (default every backend usable here, see `bbme backends`)")
+    parser.add_argument("--variants", metavar="NAMES",
+                        help="comma-separated kernel variants to measure (default all of each backend)")
+    parser.add_argument("--quick", action="store_true",
+                        help="short pass for CI: the paper setting and 1080p, 0.4 s a measurement")
+    parser.add_argument("--json", metavar="PATH", help="write every figure, the machine and the versions here")
+    parser.add_argument("--markdown", metavar="PATH",
+                        help="write the tables with the command, machine and versions as markdown here")
+    parser.add_argument("--fail-below", metavar="FPS", type=_positive_float,
+                        help="exit 1 if any exact kernel backend (not numpy, not opencv-stereobm) "
+                             "is below FPS at the paper setting")
+    parser.add_argument("--frames", metavar="N", type=_positive_int,
+                        help="time exactly N frames per measurement instead of a time budget")
+    parser.add_argument("--seconds", metavar="S", type=_positive_float,
+                        help="time budget of each measurement (default 1.5; --quick 0.4)")
+    parser.add_argument("--batch", metavar="N", type=_positive_int, default=16,
+                        help="streams per call in the batched mode at the paper setting (default 16; 1: none)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.fail_below is not None and args.configs is not None:
+        named = [c.strip() for c in args.configs.split(",")]
+        if benchmark.PAPER not in named:
+            print(f"bbme bench: --fail-below checks the {benchmark.PAPER!r} configuration; "
+                  f"--configs must include it, got {args.configs!r}", file=sys.stderr)
+            return 2
+
+    def log(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
+
+    try:
+        report = benchmark.run_benchmarks(
+            configs=args.configs, backends=args.backends, variants=args.variants, quick=args.quick,
+            seconds=args.seconds, frames=args.frames, batch=args.batch, log=log,
+            command=["bbme"] + sys.argv[1:],
+        )
+    except (ValueError, TypeError, BackendUnavailableError) as exc:
+        print(f"bbme bench: {exc}", file=sys.stderr)
+        return 2
+    print(benchmark.format_report(report))
+    if args.json:
+        report.write_json(args.json)
+        print(f"\nwrote {args.json}")
+    if args.markdown:
+        with open(args.markdown, "w") as f:
+            f.write(benchmark.format_report(report, markdown=True) + "\n")
+        print(f"wrote {args.markdown}")
+    status = 0
+    if report.errors:
+        print(f"bbme bench: {len(report.errors)} measurement(s) failed (see Errors)", file=sys.stderr)
+        status = 1
+    if args.fail_below is not None:
+        slow = benchmark.fail_below(report, args.fail_below)
+        kernels = [m for m in report.measurements if m.exact and m.family != benchmark.REFERENCE_FAMILY]
+        if not kernels:
+            print("bbme bench: --fail-below: no exact kernel backend was measured, nothing to check",
+                  file=sys.stderr)
+        for m in slow:
+            print(f"bbme bench: {m.backend}/{m.variant} runs {m.fps:.1f} fps at {benchmark.PAPER}, "
+                  f"below --fail-below {args.fail_below:g}", file=sys.stderr)
+        if slow:
+            status = 1
+    return status
