@@ -54,7 +54,7 @@ __all__ = [
     "BenchConfig", "CONFIGS", "QUICK_CONFIGS", "PAPER", "REALTIME_FPS", "STEPS", "FrameFeeder",
     "StepDriver", "Measurement", "StepTiming", "Report", "bench_frames", "target_fps",
     "find_obstacles_for", "open_primed", "run_benchmarks", "format_report", "machine_info",
-    "versions", "fail_below", "select_engines", "frames_to_time",
+    "versions", "fail_below", "select_engines", "frames_to_time", "work_per_frame", "gpu_bound",
 ]
 
 #: The real-time floor every kernel backend must reach at the paper's setting.
@@ -109,6 +109,51 @@ QUICK_CONFIGS = ("paper", "1080p")
 #: GPU targets, (config, mode without the batch size) -> fps.
 GPU_TARGETS = {("1080p", "resident"): 2000.0, ("paper", "resident batch"): 10000.0,
                ("paper", "batch"): 10000.0}
+
+
+#: Bound model of ``bench/NOTES.md`` for an H100-class GPU.
+GPU_BANDWIDTH_BYTES_S = 3.0e12
+GPU_LAUNCH_LATENCY_S = 4e-6  # 3-5 us per launch or copy, taken as 4
+GPU_LAUNCHES_PER_CALL = 4  # preprocess, match, reduce, copy of the small results (then one wait)
+GPU_INT32_OPS_S = 15e12  # 132 SMs x 64 INT32 lanes x ~1.8 GHz
+OPS_PER_ABS_DIFF = 3  # subtract, absolute value, accumulate
+
+
+def work_per_frame(config: BenchConfig) -> dict:
+    """What one frame must cost at ``config``, whatever the kernel.
+
+    Returns
+    -------
+    dict
+        ``abs_diffs``: absolute differences of the exhaustive search (only
+        candidates inside the previous frame); ``bytes``: device memory
+        traffic that cannot be avoided with frames resident (read the BGR
+        frame, write the processed frame, read the previous one, write and
+        read back the motion field).
+    """
+    g = config.geometry
+    s, r = g.block_size, g.search_range
+    candidates = sum(1 for j in range(g.grid_width) for m in range(-r, r + 1)
+                     if 0 <= j * s - m and j * s - m + s <= g.proc_width)
+    proc = g.proc_height * g.proc_width
+    grid = g.grid_height * g.grid_width
+    return {"abs_diffs": candidates * g.grid_height * s * s,
+            "bytes": g.height * g.width * g.channels + 2 * proc + 2 * 4 * grid}
+
+
+def gpu_bound(config: BenchConfig, batch: int = 1) -> dict:
+    """The fps bound of ``bench/NOTES.md``: memory traffic at full bandwidth plus launch latency.
+
+    ``bound_fps`` counts memory and launches only; ``bound_fps_with_compute``
+    takes the larger of the memory and the INT32 arithmetic time instead.
+    """
+    work = work_per_frame(config)
+    memory_s = batch * work["bytes"] / GPU_BANDWIDTH_BYTES_S
+    compute_s = batch * work["abs_diffs"] * OPS_PER_ABS_DIFF / GPU_INT32_OPS_S
+    launch_s = GPU_LAUNCHES_PER_CALL * GPU_LAUNCH_LATENCY_S
+    return {"batch": batch, "memory_us": memory_s * 1e6, "compute_us": compute_s * 1e6,
+            "launch_us": launch_s * 1e6, "bound_fps": batch / (memory_s + launch_s),
+            "bound_fps_with_compute": batch / (max(memory_s, compute_s) + launch_s)}
 
 
 def target_fps(config: str, mode: str, kind: str) -> float:
@@ -327,6 +372,7 @@ class Report:
     notes: list = field(default_factory=list)
     errors: list = field(default_factory=list)
     elapsed_s: float = 0.0
+    config_objects: dict = field(default_factory=dict, repr=False)
 
     def targets(self) -> list[dict]:
         return _targets(self)
@@ -556,9 +602,17 @@ def _targets(report: Report) -> list[dict]:
                  and (kind is None or m.kind == kind)]
         return max(found, key=lambda m: m.fps) if found else None
 
-    def add(name, required, measured, met, row=None):
-        out.append({"target": name, "required": required, "measured": measured,
-                    "met": met, "by": f"{row.backend}/{row.variant} ({row.mode})" if row else None})
+    def add(name, required, measured, met, row=None, bound=None):
+        entry = {"target": name, "required": required, "measured": measured,
+                 "met": met, "by": f"{row.backend}/{row.variant} ({row.mode})" if row else None}
+        if bound is not None and row is not None:
+            entry.update(bound_fps=round(bound["bound_fps"]), fraction_of_bound=round(row.fps / bound["bound_fps"], 4),
+                         fraction_of_bound_with_compute=round(row.fps / bound["bound_fps_with_compute"], 4))
+        out.append(entry)
+
+    def bound_of(row):
+        config = report.config_objects.get(row.config)
+        return gpu_bound(config, row.batch) if config is not None else None
 
     kernels = [m for m in rows if _is_kernel(m) and m.config == PAPER and m.mode == "pipeline"]
     if kernels:
@@ -578,11 +632,12 @@ def _targets(report: Report) -> list[dict]:
     gpu_1080 = best("1080p", ("resident", "pipeline"), "gpu")
     if gpu_1080 is not None:
         add("GPU >= 2000 fps, one 1920x1080 stream, frames resident", 2000.0, round(gpu_1080.fps, 1),
-            gpu_1080.fps >= 2000.0 and gpu_1080.mode == "resident", gpu_1080)
+            gpu_1080.fps >= 2000.0 and gpu_1080.mode == "resident", gpu_1080, bound_of(gpu_1080))
     gpu_batch = [m for m in rows if _is_kernel(m) and m.kind == "gpu" and m.config == PAPER and m.batch > 1]
     if gpu_batch:
         b = max(gpu_batch, key=lambda m: m.fps)
-        add("GPU >= 10000 fps, batched 640x480 streams", 10000.0, round(b.fps, 1), b.fps >= 10000.0, b)
+        add("GPU >= 10000 fps, batched 640x480 streams", 10000.0, round(b.fps, 1), b.fps >= 10000.0, b,
+            bound_of(b))
     for m in rows:
         if not m.memory_constant:
             add(f"memory constant over the stream ({m.backend}/{m.variant} {m.config} {m.mode})",
@@ -707,7 +762,9 @@ def run_benchmarks(*, configs=None, backends=None, variants=None, quick: bool = 
                   "configs": config_names, "engines": [f"{n}/{v}" for n, v in engines]},
         machine=machine_info(names), versions=versions(),
         unavailable=unavailable() if backends is None else {},
-        configs={c: asdict(all_configs[c]) | {"label": all_configs[c].label} for c in config_names},
+        configs={c: asdict(all_configs[c]) | {"label": all_configs[c].label, "work": work_per_frame(all_configs[c])}
+                 for c in config_names},
+        config_objects={c: all_configs[c] for c in config_names},
     )
     started = time.perf_counter()
     for config_name in config_names:
@@ -770,9 +827,11 @@ def steps_table(report: Report) -> str:
 
 
 def targets_table(report: Report) -> str:
-    rows = [[t["target"], str(t["required"]), str(t["measured"]), "yes" if t["met"] else "NO", t["by"] or "-"]
+    rows = [[t["target"], str(t["required"]), str(t["measured"]), "yes" if t["met"] else "NO", t["by"] or "-",
+             f"{t['fraction_of_bound']:.1%} of {t['bound_fps']}" if "bound_fps" in t else "-"]
             for t in report.targets()]
-    return _markdown_table(["target", "required", "measured", "met", "by"], rows, right={1, 2})
+    return _markdown_table(["target", "required", "measured", "met", "by", "of the GPU bound"], rows,
+                           right={1, 2, 5})
 
 
 def format_report(report: Report, *, markdown: bool = False) -> str:
