@@ -43,24 +43,33 @@ def preprocess(
     out: wp.array3d(dtype=wp.uint8),
     channels: int,
     scale: int,
+    lanes: int,
 ):
-    """Steps 1-2 fused: grey then box-downscale, one thread per output pixel.
+    """Steps 1-2 fused: grey then box-downscale.
 
     frames : (batch, H, W, channels) uint8, BGR or grey (channels 1).
     out : (batch, H // scale, W // scale) uint8.
-    The rounding is (sum + scale*scale // 2) // (scale*scale), as in the reference.
+    Launched over (batch, rows, lanes): thread ``lane`` of an output row
+    computes pixels ``lane, lane + lanes, ...`` (adjacent threads, adjacent
+    pixels on a GPU; one thread per row on the CPU, where each thread costs
+    an index computation). The rounding is (sum + scale*scale // 2) //
+    (scale*scale), as in the reference.
     """
-    b, row, x = wp.tid()
+    b, row, lane = wp.tid()
     y = row + row0
-    if scale == 1:
-        out[b, y, x] = wp.uint8(grey_at(frames, b, y, x, channels))
-        return
+    width = out.shape[2]
     area = scale * scale
-    total = int(0)
-    for dy in range(scale):
-        for dx in range(scale):
-            total += grey_at(frames, b, y * scale + dy, x * scale + dx, channels)
-    out[b, y, x] = wp.uint8((total + area // 2) // area)
+    x = lane
+    while x < width:
+        if scale == 1:
+            out[b, y, x] = wp.uint8(grey_at(frames, b, y, x, channels))
+        else:
+            total = int(0)
+            for dy in range(scale):
+                for dx in range(scale):
+                    total += grey_at(frames, b, y * scale + dy, x * scale + dx, channels)
+            out[b, y, x] = wp.uint8((total + area // 2) // area)
+        x += lanes
 
 
 @wp.kernel
@@ -69,18 +78,24 @@ def column_sums(
     proc: wp.array3d(dtype=wp.uint8),
     out: wp.array3d(dtype=wp.int32),
     block_size: int,
+    lanes: int,
 ):
     """Per block row ``gy`` and pixel column ``x``: the sum of the block row's ``S`` pixels in that column.
 
     proc : (batch, PH, PW) uint8; out : (batch, grid_h, PW) int32.
+    Launched over (batch, block rows, lanes), columns strided by ``lanes``.
     """
-    b, row, x = wp.tid()
+    b, row, lane = wp.tid()
     gy = row + row0
     y0 = gy * block_size
-    total = int(0)
-    for dy in range(block_size):
-        total += int(proc[b, y0 + dy, x])
-    out[b, gy, x] = total
+    width = out.shape[2]
+    x = lane
+    while x < width:
+        total = int(0)
+        for dy in range(block_size):
+            total += int(proc[b, y0 + dy, x])
+        out[b, gy, x] = total
+        x += lanes
 
 
 @wp.kernel
@@ -89,18 +104,24 @@ def window_sums(
     columns: wp.array3d(dtype=wp.int32),
     out: wp.array3d(dtype=wp.int32),
     block_size: int,
+    lanes: int,
 ):
     """Sum of the S x S window whose left column is ``x`` in block row ``gy``.
 
     columns : (batch, grid_h, PW) int32 from :func:`column_sums`;
     out : (batch, grid_h, PW - S + 1) int32, at most 255 * S * S so it fits int32.
+    Launched over (batch, block rows, lanes), windows strided by ``lanes``.
     """
-    b, row, x = wp.tid()
+    b, row, lane = wp.tid()
     gy = row + row0
-    total = int(0)
-    for dx in range(block_size):
-        total += columns[b, gy, x + dx]
-    out[b, gy, x] = total
+    width = out.shape[2]
+    x = lane
+    while x < width:
+        total = int(0)
+        for dx in range(block_size):
+            total += columns[b, gy, x + dx]
+        out[b, gy, x] = total
+        x += lanes
 
 
 @wp.func

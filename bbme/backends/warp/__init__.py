@@ -69,7 +69,7 @@ class WarpBackend(Backend):
         "tiled": "bbme.backends.warp.tiled:TiledStream",
         "naive": "bbme.backends.warp.naive:NaiveStream",
     }
-    CUDA_ONLY = frozenset({"graph"})
+    CUDA_ONLY = frozenset()
     CPU_ONLY = frozenset({"split"})
     #: The default variant per kind of device: the fastest there.
     DEFAULTS = {"gpu": "graph", "cpu": "split"}

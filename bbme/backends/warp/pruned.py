@@ -34,10 +34,10 @@ class PrunedStream(WarpStream):
         super()._preprocess_kernels(slot)
         g, common = self.geometry, self._common
         sums = self._sums[slot]
-        self._launch_rows(common.column_sums, g.grid_height, g.proc_width,
-                          [self._proc[slot], self._columns, g.block_size])
-        self._launch_rows(common.window_sums, g.grid_height, g.proc_width - g.block_size + 1,
-                          [self._columns, sums, g.block_size])
+        self._launch_strided(common.column_sums, g.grid_height, g.proc_width,
+                             [self._proc[slot], self._columns, g.block_size])
+        self._launch_strided(common.window_sums, g.grid_height, g.proc_width - g.block_size + 1,
+                             [self._columns, sums, g.block_size])
 
     def _match_kernels(self) -> None:
         g = self.geometry

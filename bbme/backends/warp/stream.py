@@ -120,6 +120,15 @@ class WarpStream(Stream):
         """Launch a ``row0``-first kernel over (batch, rows, columns)."""
         self._wp.launch(kernel, dim=(self.batch, rows, columns), inputs=[0, *inputs], device=self.device)
 
+    def _launch_strided(self, kernel, rows: int, width: int, inputs: list) -> None:
+        """Launch a ``row0``-first kernel whose threads stride along rows of ``width`` items.
+
+        On CUDA one thread per item; on the CPU one thread per row, which
+        saves the per-thread index computation of the CPU's serial launch.
+        """
+        lanes = width if self.is_cuda else 1
+        self._launch_rows(kernel, rows, lanes, [*inputs, lanes])
+
     @property
     def _current(self):
         return self._proc[self._cur]
@@ -157,8 +166,8 @@ class WarpStream(Stream):
     def _preprocess_kernels(self, slot: int) -> None:
         """Preprocess the uploaded frames into processed-frame buffer ``slot``."""
         g = self.geometry
-        self._launch_rows(self._common.preprocess, g.proc_height, g.proc_width,
-                          [self._frames, self._proc[slot], g.channels, g.scale])
+        self._launch_strided(self._common.preprocess, g.proc_height, g.proc_width,
+                             [self._frames, self._proc[slot], g.channels, g.scale])
 
     def preprocess(self) -> None:
         self._check_open()
