@@ -362,7 +362,9 @@ class FrameWriter:
                              f"got {size[0]}x{size[1]}")
         return np.ascontiguousarray(frame)
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, frame: np.ndarray, index: int | None = None) -> None:
+        """Append ``frame`` (H, W, 3) uint8; ``index`` is the input frame's number, where the
+        output names frames by it (PNG folders), else ignored."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -389,7 +391,7 @@ class VideoFileWriter(FrameWriter):
         self.fps = float(fps)
         self._writer: cv2.VideoWriter | None = None
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, frame: np.ndarray, index: int | None = None) -> None:
         frame = self._check(frame)
         if self._writer is None:
             fourcc = cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES.get(self.path.suffix.lower(), "mp4v"))

@@ -9,7 +9,16 @@ order.
 Exit status: 0 when the whole input was processed; 1 when the input or an
 output failed (one line on stderr says what; whatever was processed before
 is written and valid); 2 for bad arguments; 130 when stopped by Ctrl-C
-(outputs are finalised the same way).
+(the frame in progress is finished and the outputs are finalised the same
+way; a second Ctrl-C stops at once, still finalising them).
+
+A video is *truncated* when decoding stops before the frame count its
+container announces, less a tolerance of ``1 + count // 100`` frames for
+containers that estimate the count: the frames decoded are processed and
+written, then the command exits with 1. A file that cannot be opened at all
+(an mp4 cut before its index, random bytes) is reported before any output
+is created. Videos and PNG folders are created with their first frame, the
+JSON file once the input is open.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import render
 from ..backends import BackendUnavailableError
 from ..detector import Detector
 from ..steering import steer
@@ -70,7 +80,12 @@ def add_output_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--no-progress", action="store_true", help="never show the progress bar")
 
 
+EPILOG = ("Exit status: 0 done; 1 the input or an output failed (what was processed is still written); "
+          "2 bad arguments; 130 interrupted by Ctrl-C (outputs finalised).")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EPILOG
     parser.add_argument("input",
                         help="a video file, a folder of images, a printf pattern of numbered images "
                              "(frames/%%05d.jpg) or a camera index (0)")
@@ -135,7 +150,11 @@ class Stats:
 
 
 class Progress:
-    """A one-line progress bar on stderr, drawn only on a terminal and only once a run lasts."""
+    """A one-line progress bar on stderr, drawn only on a terminal and only once a run lasts.
+
+    Its rate is frames per second of the whole loop (decoding, detection,
+    drawing, writing), since the start.
+    """
 
     DELAY_S = 0.5
     INTERVAL_S = 0.1
@@ -146,27 +165,36 @@ class Progress:
         self.enabled = enabled and getattr(self.stream, "isatty", lambda: False)()
         self.start = time.perf_counter()
         self._last = 0.0
+        self._done = 0
         self._drawn = False
 
-    def update(self, done: int, fps: float) -> None:
+    def update(self, done: int) -> None:
+        self._done = done
         if not self.enabled:
             return
         now = time.perf_counter()
         if now - self.start < self.DELAY_S or now - self._last < self.INTERVAL_S:
             return
         self._last = now
+        self._draw(now)
+
+    def _draw(self, now: float) -> None:
+        elapsed = now - self.start
+        fps = self._done / elapsed if elapsed > 0 else 0.0
         if self.total:
-            fraction = min(1.0, done / self.total)
+            fraction = min(1.0, self._done / self.total)
             filled = int(30 * fraction)
-            text = f"\r[{'#' * filled}{'.' * (30 - filled)}] {done}/{self.total} frames  {fps:6.1f} fps"
+            text = f"\r[{'#' * filled}{'.' * (30 - filled)}] {self._done}/{self.total} frames  {fps:6.1f} fps"
         else:
-            text = f"\r{done} frames  {fps:6.1f} fps"
+            text = f"\r{self._done} frames  {fps:6.1f} fps"
         self.stream.write(text)
         self.stream.flush()
         self._drawn = True
 
     def finish(self) -> None:
+        """Draw the final count (if the bar is showing) and end its line."""
         if self._drawn:
+            self._draw(time.perf_counter())
             self.stream.write("\n")
             self.stream.flush()
             self._drawn = False
@@ -212,15 +240,16 @@ def sigint_deferred():
 
 
 class Outputs:
-    """The requested writers, opened before the first frame is read, finalised by :meth:`close`."""
+    """The requested outputs, finalised by :meth:`close`.
+
+    The JSON file is created at once; videos and PNG folders with their
+    first frame (which fixes their size).
+    """
 
     def __init__(self, *, out: str | None, panels: str | None, json_path: str | None, fps: float,
-                 params, tile_width: int | None = None):
-        from .. import render  # cv2 drawing is only needed when something is drawn
-
-        self._render = render
+                 params, tile_width: int = render.TILE_WIDTH):
         self.params = params
-        self.tile_width = tile_width or render.TILE_WIDTH
+        self.tile_width = tile_width
         self.annotated = open_writer(out, fps) if out else None
         self.panels = open_writer(panels, fps) if panels else None
         self.json = JsonLinesWriter(json_path) if json_path else None
@@ -228,10 +257,10 @@ class Outputs:
     def write(self, frame, result, steering, seconds: float) -> None:
         index = result.frame_index
         if self.annotated is not None:
-            self._write_frame(self.annotated, self._render.annotate(frame, result, steering), index)
+            self.annotated.write(render.annotate(frame, result, steering), index)
         if self.panels is not None:
-            image = self._render.panels(frame, result, self.params, steering, tile_width=self.tile_width)
-            self._write_frame(self.panels, image, index)
+            image = render.panels(frame, result, self.params, steering, tile_width=self.tile_width)
+            self.panels.write(image, index)
         if self.json is not None:
             record = {
                 "frame": index,
@@ -241,13 +270,6 @@ class Outputs:
                 "time_s": round(seconds, 6),
             }
             self.json.write(record)
-
-    @staticmethod
-    def _write_frame(writer, image, index) -> None:
-        if hasattr(writer, "NAME"):  # PNG folders are numbered by input frame
-            writer.write(image, index)
-        else:
-            writer.write(image)
 
     def close(self) -> None:
         for writer in (self.annotated, self.panels, self.json):
@@ -319,7 +341,7 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                     steering = steer(result, path_width=args.path_width, margin=args.margin)
                     outputs.write(frame, result, steering, seconds)
                     stats.times.append(seconds)
-                    progress.update(stats.frames, stats.mean_fps())
+                    progress.update(stats.frames)
                 if interrupt["stop"]:
                     raise KeyboardInterrupt
                 if args.max_frames is not None and count >= args.max_frames:
@@ -384,9 +406,6 @@ def run(args: argparse.Namespace) -> int:
     except OutputError as exc:
         error(str(exc))
         return 1
-    detector = detector_or_error(args, maps=bool(args.panels))
-    if isinstance(detector, int):
-        return detector
     if not steering_options_valid(args):
         return 2
     try:
@@ -394,4 +413,8 @@ def run(args: argparse.Namespace) -> int:
     except InputError as exc:
         error(str(exc))
         return 1
+    detector = detector_or_error(args, maps=bool(args.panels))
+    if isinstance(detector, int):
+        source.close()
+        return detector
     return run_pipeline(source, detector, args, input_name=str(args.input))
