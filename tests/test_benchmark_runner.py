@@ -151,7 +151,7 @@ def test_cli_table_json_and_fail_below(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "opencv-stereobm" in printed and "| backend" in printed
     data = json.loads(out.read_text())
-    assert data["command"][0] == "bbme"
+    assert data["command"][:6] == ["bbme", "bench", "--configs", "paper", "--backends", "opencv-stereobm"]
     assert [m["backend"] for m in data["measurements"]] == ["opencv-stereobm"]
     # --fail-below needs the paper setting in the run.
     assert main(["bench", "--configs", "1080p", "--fail-below", "30", "--quiet"]) == 2

@@ -55,6 +55,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
+def _command_line(args: argparse.Namespace) -> list[str]:
+    """The options as given, spelled as a ``bbme bench`` command line (for the report)."""
+    line = ["bbme", "bench"]
+    for option in ("configs", "backends", "variants", "json", "markdown", "fail_below", "frames", "seconds"):
+        value = getattr(args, option)
+        if value is not None:
+            line += [f"--{option.replace('_', '-')}", f"{value:g}" if isinstance(value, float) else str(value)]
+    if args.batch != 16:
+        line += ["--batch", str(args.batch)]
+    line += [flag for flag in ("--quick", "--quiet") if getattr(args, flag[2:])]
+    return line
+
+
 def run(args: argparse.Namespace) -> int:
     if args.fail_below is not None and args.configs is not None:
         named = [c.strip() for c in args.configs.split(",")]
@@ -71,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         report = benchmark.run_benchmarks(
             configs=args.configs, backends=args.backends, variants=args.variants, quick=args.quick,
             seconds=args.seconds, frames=args.frames, batch=args.batch, log=log,
-            command=["bbme"] + sys.argv[1:],
+            command=_command_line(args),
         )
     except (ValueError, TypeError, BackendUnavailableError) as exc:
         print(f"bbme bench: {exc}", file=sys.stderr)
