@@ -6,6 +6,14 @@ frame, ``--json`` one JSON object per frame. Every input frame after the
 first (which has nothing to be compared with) appears in every output, in
 order.
 
+Each JSON line holds ``frame`` (the input frame's index, from 1),
+``threshold``, ``obstacles`` (boxes ``x0, y0, x1, y1`` in input pixels,
+exclusive ends, and their ``blocks``), the steering ``decision``, ``free``
+intervals, ``target`` and ``offset`` (see ``docs/STEERING.md``), and
+``time_s``: the wall time of ``Detector.process`` for that frame. The
+detector is warmed up on the first frame beforehand, so kernel compilation
+is in no frame's time.
+
 Exit status: 0 when the whole input was processed; 1 when the input or an
 output failed (one line on stderr says what; whatever was processed before
 is written and valid); 2 for bad arguments; 130 when stopped by Ctrl-C
@@ -304,6 +312,17 @@ def check_outputs(args: argparse.Namespace) -> None:
         raise OutputError("--out, --panels and --json must name different paths")
 
 
+def warm_up(detector: Detector, frame) -> None:
+    """Run every step once on ``frame`` and start the stream afresh.
+
+    Kernels are compiled or loaded on their first launch; doing that here
+    keeps it out of the per-frame times.
+    """
+    detector.process(frame)
+    detector.process(frame)
+    detector.reset()
+
+
 def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespace, *,
                  input_name: str) -> int:
     """Detect on every frame of ``source`` and write the outputs ``args`` asks for.
@@ -331,8 +350,10 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
     try:
         with stop_on_interrupt() as interrupt:
             for count, frame in enumerate(source, start=1):
-                tick = time.perf_counter()
                 try:
+                    if count == 1:
+                        warm_up(detector, frame)
+                    tick = time.perf_counter()
                     result = detector.process(frame)
                 except ValueError as exc:  # e.g. a frame too small for one block
                     raise InputError(f"{input_name}: {exc}") from None
