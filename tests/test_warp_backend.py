@@ -1,0 +1,281 @@
+"""Warp-specific behaviour: device names, errors, compile caching, variant lists, memory.
+
+Exactness of every variant against the reference is the conformance suite's
+job (tests/test_conformance.py); the exactness checks here cover what only
+the Warp streams do: uneven row bands of ``split``, the graph variant's
+parity across ``reset``, the tiled variant's fallback.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import bbme
+from bbme import reference
+from bbme.backends import BackendUnavailableError, get_backend
+from bbme.params import Params
+from bbme.synthetic import SyntheticClip
+
+wp = pytest.importorskip("warp")
+
+from bbme.backends.warp import WarpBackend  # noqa: E402
+
+CPU = "warp:cpu"
+needs_cpu = pytest.mark.skipif(CPU not in bbme.backends(), reason=bbme.unavailable().get(CPU, "warp:cpu unavailable"))
+
+
+def cuda_names():
+    return [n for n in bbme.backends() if n.startswith("warp:cuda:")]
+
+
+def run_pairs(stream, frames):
+    """Run ``frames`` (each (batch, H, W[, 3])) through ``stream``; the outputs of every frame after the first."""
+    outputs = [stream.run(f) for f in frames]
+    assert outputs[0] is None
+    return outputs[1:]
+
+
+def assert_matches_reference(outputs, frames, geometry):
+    for i, per_stream in enumerate(outputs, start=1):
+        for b, out in enumerate(per_stream):
+            ref = reference.process_pair(frames[i - 1][b], frames[i][b], geometry)
+            for name in ("motion", "cost", "mask", "motion_image", "histogram", "projection",
+                         "column_top", "column_bottom"):
+                got, want = getattr(out, name), ref[name]
+                assert got.dtype == want.dtype and got.shape == want.shape, name
+                assert np.array_equal(got, want), f"{name} differs at frame {i}, stream {b}"
+            assert type(out.threshold) is int and out.threshold == ref["threshold"]
+
+
+# -- names and probing ------------------------------------------------------------------------
+
+def test_probe_lists_gpus_first_then_cpu():
+    names, unavailable = WarpBackend.probe()
+    cuda = [n for n in names if n.startswith("warp:cuda:")]
+    assert names[:len(cuda)] == cuda, "CUDA devices must come before the CPU"
+    assert set(names) - set(cuda) <= {CPU}
+    if not cuda:
+        assert unavailable.get("warp:cuda:N"), "a missing GPU must come with a reason"
+    if CPU not in names:
+        assert "warp-clang" in unavailable[CPU]
+    for name in names:
+        assert name in bbme.backends()
+
+
+@pytest.mark.parametrize("name", ["warp:gpu", "warp:cuda", "warp:cuda:x", "warp:cpu:0", "warp:", "warp:cuda:-1", "warpcpu"])
+def test_malformed_names_raise_value_error(name):
+    with pytest.raises(ValueError, match="warp:cuda:N"):
+        WarpBackend.open(name)
+
+
+def test_missing_cuda_device_is_unavailable_with_reason():
+    missing = f"warp:cuda:{len(cuda_names()) + 3}"
+    with pytest.raises(BackendUnavailableError, match=missing):
+        WarpBackend.open(missing)
+    if not cuda_names():
+        with pytest.raises(BackendUnavailableError) as info:
+            WarpBackend.open("warp:cuda:0")
+        assert bbme.unavailable()["warp:cuda:N"] in str(info.value)
+
+
+def test_name_must_be_a_string():
+    with pytest.raises(TypeError, match="backend must be a string"):
+        WarpBackend.open(0)
+
+
+@needs_cpu
+def test_cpu_backend_describes_the_device():
+    backend = get_backend(CPU)
+    assert backend.kind == "cpu" and backend.name == CPU
+    assert "CPU" in backend.description and wp.__version__ in backend.description
+    assert backend.device.is_cpu
+
+
+def test_cuda_backend_describes_the_gpu():
+    if not cuda_names():
+        pytest.skip("no CUDA device here")
+    backend = get_backend(cuda_names()[0])
+    assert backend.kind == "gpu" and backend.device.is_cuda
+    assert backend.device.name in backend.description
+
+
+@needs_cpu
+def test_family_name_alone_opens_the_fastest_device():
+    assert WarpBackend.open("warp").name == WarpBackend.probe()[0][0]
+
+
+# -- variants ---------------------------------------------------------------------------------
+
+def fake_backend(kind):
+    """A backend of ``kind`` without a device, enough for the variant tables."""
+    return WarpBackend(f"warp:{'cuda:0' if kind == 'gpu' else 'cpu'}", kind=kind, description="test", device=None)
+
+
+def test_variant_lists_per_device_kind():
+    cpu, gpu = fake_backend("cpu"), fake_backend("gpu")
+    assert "split" in cpu.variants() and "split" not in gpu.variants()
+    for variant in ("naive", "tiled", "pruned", "graph"):
+        assert variant in cpu.variants() and variant in gpu.variants()
+    assert cpu.default_variant == "split" and gpu.default_variant == "graph"
+    assert set(cpu.variants()) | set(gpu.variants()) == set(WarpBackend.VARIANTS)
+
+
+def test_cpu_only_variant_rejected_on_gpu():
+    with pytest.raises(ValueError, match="runs on the CPU only"):
+        fake_backend("gpu").resolve_variant("split")
+    with pytest.raises(ValueError, match="variant must be one of"):
+        fake_backend("cpu").resolve_variant("fastest")
+    with pytest.raises(TypeError, match="variant must be a string"):
+        fake_backend("cpu").resolve_variant(3)
+
+
+@needs_cpu
+def test_registry_lists_default_first():
+    listed = bbme.variants(CPU)
+    assert listed[0] == "split"
+    assert sorted(listed) == sorted(get_backend(CPU).variants())
+
+
+# -- streams ----------------------------------------------------------------------------------
+
+def geometry(shape, **params):
+    return Params(**params).geometry(shape)
+
+
+@needs_cpu
+@pytest.mark.parametrize("variant", ["naive", "tiled", "pruned", "split", "graph"])
+def test_no_allocation_or_compilation_per_frame(variant, monkeypatch):
+    import warp._src.context as context
+
+    clip = SyntheticClip(6, height=96, width=128, seed=2)
+    frames = [f[None] for f in clip]
+    stream = get_backend(CPU).open_stream(geometry(frames[0].shape[1:], block_size=8, search_range=8, scale=2),
+                                          variant=variant)
+    stream.run(frames[0])
+    memory = stream.memory()
+    events = []
+    allocator = wp.get_device("cpu").get_allocator()
+    original_allocate = allocator.allocate
+    monkeypatch.setattr(allocator, "allocate", lambda size: events.append(("alloc", size)) or original_allocate(size))
+    original_exec = context.ModuleExec.__init__
+
+    def counting_exec(self, *args, **kwargs):
+        events.append(("module load",))
+        original_exec(self, *args, **kwargs)
+
+    monkeypatch.setattr(context.ModuleExec, "__init__", counting_exec)
+    for frame in frames[1:]:
+        stream.run(frame, maps=True)
+    assert events == []
+    assert stream.memory() == memory
+    stream.close()
+
+
+@needs_cpu
+def test_memory_counts_the_buffers():
+    g = geometry((480, 640, 3), block_size=8, search_range=16, scale=2)
+    stream = get_backend(CPU).open_stream(g, variant="naive", batch=2)
+    grid = g.grid_height * g.grid_width
+    frames = 2 * 480 * 640 * 3
+    processed = 2 * 2 * g.proc_height * g.proc_width
+    at_least = frames + processed + 2 * 4 * grid * 4
+    memory = stream.memory()
+    assert at_least <= memory["device"] <= at_least + 2 * 4 * 4096
+    assert memory["host"] == 0  # on warp:cpu the device is the host: no staging copy
+    stream.close()
+    assert stream.memory() == {"device": 0, "host": 0}
+
+
+@needs_cpu
+def test_kernels_are_built_once_per_geometry():
+    from bbme.kernels import warp_reduce, warp_tiled
+
+    g = geometry((64, 96), block_size=8, search_range=5, scale=1)
+    first = get_backend(CPU).open_stream(g, variant="tiled")
+    second = get_backend(CPU).open_stream(g, variant="tiled")
+    assert first._tiled_kernel is second._tiled_kernel
+    assert first._rows_kernel is second._rows_kernel
+    # One histogram kernel serves every range up to its power-of-two width.
+    assert warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(6)) is first._rows_kernel
+    assert warp_reduce.histogram_width(33) == 64
+    assert warp_tiled.match_tiled_kernel(8, *first._layout) is first._tiled_kernel
+    first.close()
+    second.close()
+
+
+@needs_cpu
+def test_upload_rejects_bad_frames_before_any_launch():
+    g = geometry((32, 48, 3), block_size=8, search_range=4, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="pruned", batch=2)
+    good = np.zeros((2, 32, 48, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"frames must have shape \(2, 32, 48, 3\)"):
+        stream.upload(good[:1])
+    with pytest.raises(TypeError, match="dtype uint8"):
+        stream.upload(good.astype(np.int16))
+    with pytest.raises(TypeError, match="numpy.ndarray"):
+        stream.upload(good.tolist())
+    stream.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        stream.upload(good)
+
+
+@needs_cpu
+@pytest.mark.parametrize("batch", [0, -1, 1.0, True])
+def test_batch_is_validated(batch):
+    g = geometry((32, 48), block_size=8, search_range=4, scale=1)
+    with pytest.raises((TypeError, ValueError), match="batch"):
+        get_backend(CPU).open_stream(g, variant="naive", batch=batch)
+
+
+@needs_cpu
+def test_split_uneven_bands(monkeypatch):
+    # Three bands: block rows 2 + 2 + 3, processed rows 7 + 8 + 8.
+    monkeypatch.setattr("os.cpu_count", lambda: 3)
+    rng = np.random.default_rng(8)
+    g = geometry((23, 61), block_size=3, search_range=5, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="split", batch=2)
+    assert stream.workers == 3
+    base = rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)
+    frames = [base, np.roll(base, 2, axis=2), rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)]
+    assert_matches_reference(run_pairs(stream, frames), frames, g)
+    stream.close()
+
+
+@needs_cpu
+def test_graph_parity_survives_reset():
+    rng = np.random.default_rng(5)
+    g = geometry((40, 72, 3), block_size=4, search_range=6, scale=2)
+    stream = get_backend(CPU).open_stream(g, variant="graph")
+    frames = [rng.integers(0, 256, (1, 40, 72, 3), dtype=np.uint8) for _ in range(4)]
+    assert_matches_reference(run_pairs(stream, frames[:2]), frames[:2], g)
+    # After a reset the first frame lands in the other buffer: the other graph replays next.
+    stream.reset()
+    assert_matches_reference(run_pairs(stream, frames[1:]), frames[1:], g)
+    stream.close()
+
+
+@needs_cpu
+def test_tiled_falls_back_with_a_warning_when_tiles_do_not_fit():
+    rng = np.random.default_rng(6)
+    g = geometry((128, 400), block_size=128, search_range=100, scale=1)
+    with pytest.warns(RuntimeWarning, match="naive search kernel"):
+        stream = get_backend(CPU).open_stream(g, variant="tiled")
+    frames = [rng.integers(0, 256, (1, 128, 400), dtype=np.uint8) for _ in range(2)]
+    assert_matches_reference(run_pairs(stream, frames), frames, g)
+    stream.close()
+
+
+@needs_cpu
+def test_pruning_keeps_exact_ties_on_repeated_texture():
+    # A texture of period 3 repeats every candidate's sum: the bound prunes nothing, ties decide.
+    row = np.tile(np.array([10, 200, 90], np.uint8), 30)
+    prev = np.tile(row, (12, 1))
+    cur = np.roll(prev, 1, axis=1)
+    frames = [prev[None], cur[None], prev[None]]
+    g = geometry(prev.shape, block_size=3, search_range=7, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="pruned")
+    outputs = run_pairs(stream, frames)
+    assert_matches_reference(outputs, frames, g)
+    assert (outputs[0][0].motion[:, 1:-1] == 1).all()
+    stream.close()
