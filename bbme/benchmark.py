@@ -55,6 +55,7 @@ __all__ = [
     "StepDriver", "Measurement", "StepTiming", "Report", "bench_frames", "target_fps",
     "find_obstacles_for", "open_primed", "run_benchmarks", "format_report", "machine_info",
     "versions", "fail_below", "select_engines", "frames_to_time", "work_per_frame", "gpu_bound",
+    "results_table", "summary_table", "steps_table", "targets_table",
 ]
 
 #: The real-time floor every kernel backend must reach at the paper's setting.
@@ -818,6 +819,28 @@ def results_table(report: Report) -> str:
     return _markdown_table(header, rows, right={4, 5, 6, 7, 8, 10, 11})
 
 
+def summary_table(report: Report) -> str:
+    """One row per backend and variant, one column per configuration: pipeline fps (x StereoBM), markdown."""
+    configs = list(report.configs)
+    batched = sorted({m.mode for m in report.measurements if m.batch > 1 and m.config == PAPER})
+    engines = list(dict.fromkeys((m.backend, m.variant) for m in report.measurements))
+    header = ["backend", "variant"] + configs + [f"{PAPER} {mode}" for mode in batched]
+    rows = []
+    for backend, variant in engines:
+        cells = [backend, variant]
+        for config, mode in [(c, "pipeline") for c in configs] + [(PAPER, mode) for mode in batched]:
+            m = next((m for m in report.measurements if (m.backend, m.variant, m.config, m.mode)
+                      == (backend, variant, config, mode)), None)
+            if m is None:
+                cells.append("-")
+            elif m.ratio_stereobm is None or m.family == STEREOBM_FAMILY:
+                cells.append(f"{m.fps:.1f}")
+            else:
+                cells.append(f"{m.fps:.1f} ({m.ratio_stereobm:.1f}x)")
+        rows.append(cells)
+    return _markdown_table(header, rows, right=set(range(2, len(header))))
+
+
 def steps_table(report: Report) -> str:
     """Milliseconds per step, one stream, markdown."""
     header = ["backend", "variant", "config"] + list(STEPS) + ["costliest"]
@@ -854,6 +877,9 @@ def format_report(report: Report, *, markdown: bool = False) -> str:
     parts.append(f"Each figure: median over the timed frames, {report.settings['seconds_per_measurement']} s "
                  f"budget per measurement; fps counts frames of all streams.")
     parts += ["", "Whole pipeline (upload to obstacles):", "", results_table(report)]
+    if report.measurements:
+        parts += ["", "Summary: fps per configuration, one stream (and batched at the paper setting); "
+                      "in brackets the ratio to the StereoBM pipeline in the same run:", "", summary_table(report)]
     if report.steps:
         parts += ["", "Milliseconds per step (one stream, device synchronized after each step):", "",
                   steps_table(report)]

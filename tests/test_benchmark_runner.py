@@ -106,6 +106,10 @@ def test_table_and_json_are_well_formed(tiny_report, tmp_path):
         assert row[0] == m.backend and float(row[4]) == pytest.approx(m.fps, rel=0.01, abs=0.06)
     _, step_rows = _parse_table(benchmark.steps_table(tiny_report))
     assert len(step_rows) == 2
+    summary_header, summary_rows = _parse_table(benchmark.summary_table(tiny_report))
+    assert summary_header == ["backend", "variant", "paper", "paper batch 2"]
+    assert [r[0] for r in summary_rows] == BASELINES
+    assert summary_rows[1][2].endswith("x)")  # the reference's ratio to StereoBM
     text = benchmark.format_report(tiny_report, markdown=True)
     assert "Machine:" in text and "Versions:" in text and "`test`" in text
 
