@@ -1,14 +1,19 @@
 """The ``pruned`` Warp block search: exhaustive search with exact lower-bound pruning.
 
 After x264's exhaustive search (ESA): for any two S x S blocks,
-``|sum(cur block) - sum(candidate)| <= SAD(cur block, candidate)``. Candidates
-are visited in tie-break order, so each one ranks after the best found so far
-and can only win with ``SAD < best``; a candidate whose bound is already
-``>= best`` is skipped, and a SAD being summed stops as soon as its partial
-sum reaches ``best``. Neither changes the result. The window sums of every
-frame are computed once, when it is preprocessed (see
-:func:`bbme.kernels.warp_common.window_sums`), and reused as the previous
-frame's candidate sums one frame later.
+``|sum(cur block) - sum(candidate)| <= SAD(cur block, candidate)``. The winner
+is the least (SAD, rank) pair (rank as in :func:`bbme.reference.motion_rank`),
+so against the best so far a candidate of higher rank must have
+``SAD < best`` and one of lower rank ``SAD <= best``: a candidate whose bound
+already fails that is skipped, and a SAD being summed stops as soon as its
+partial sum fails it. Neither changes the result.
+
+The search first tries motion 0 and the block's motion in the previous frame
+(still in the motion map when the search starts), a likely winner in a
+steady scene: the sooner the best is small, the more is pruned. Any start
+gives the same result. The window sums of every frame are computed once,
+when it is preprocessed (see :func:`bbme.kernels.warp_common.window_sums`),
+and reused as the previous frame's candidate sums one frame later.
 """
 
 from __future__ import annotations
@@ -19,6 +24,12 @@ from .warp_common import block_sad, block_sad_bounded
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def rank_of(motion: int) -> int:
+    """Tie-break rank: 0, -1, +1, -2, +2, ... get 0, 1, 2, 3, 4, ..."""
+    return 2 * wp.abs(motion) - wp.where(motion < 0, 1, 0)
 
 
 @wp.kernel
@@ -37,7 +48,8 @@ def match_pruned(
 
     prev, cur : (batch, PH, PW) uint8 processed frames.
     prev_sums, cur_sums : (batch, grid_h, PW - S + 1) int32 window sums of each frame.
-    maps : (batch, 4, grid_h, grid_w) int32; planes 0 (motion) and 1 (cost) are written.
+    maps : (batch, 4, grid_h, grid_w) int32; plane 0 (motion, read first as the
+        starting guess) and plane 1 (cost) are written.
     reach : min(R, PW - S).
     """
     b, row, gx = wp.tid()
@@ -49,19 +61,33 @@ def match_pruned(
     # Motion 0 ranks first and always lies inside the frame.
     best = block_sad(prev, cur, b, y0, x0, x0, s)
     best_motion = int(0)
+    best_rank = int(0)
+    guess = wp.clamp(maps[b, 0, gy, gx], -reach, reach)
+    if guess != 0:
+        px = x0 - guess
+        if px >= 0 and px + s <= proc_w:
+            if wp.abs(block_sum - prev_sums[b, gy, px]) < best:
+                sad = block_sad_bounded(prev, cur, b, y0, x0, px, s, best)
+                if sad < best:
+                    best = sad
+                    best_motion = guess
+                    best_rank = rank_of(guess)
+    # Visit the rest in rank order. Once best is 0, only a lower rank could still win.
     k = int(1)
-    # Once best is 0 nothing can be strictly smaller.
-    while k <= reach and best > 0:
+    while k <= reach and (best > 0 or 2 * k - 1 < best_rank):
         for side in range(2):
             motion = wp.where(side == 0, -k, k)
             px = x0 - motion
-            if px >= 0 and px + s <= proc_w:
-                bound = wp.abs(block_sum - prev_sums[b, gy, px])
-                if bound < best:
-                    sad = block_sad_bounded(prev, cur, b, y0, x0, px, s, best)
-                    if sad < best:
+            if motion != guess and px >= 0 and px + s <= proc_w:
+                rank = 2 * k - wp.where(side == 0, 1, 0)
+                # The candidate wins exactly when its SAD is below `limit`.
+                limit = wp.where(rank < best_rank, best + 1, best)
+                if wp.abs(block_sum - prev_sums[b, gy, px]) < limit:
+                    sad = block_sad_bounded(prev, cur, b, y0, x0, px, s, limit)
+                    if sad < limit:
                         best = sad
                         best_motion = motion
+                        best_rank = rank
         k += 1
     maps[b, 0, gy, gx] = best_motion
     maps[b, 1, gy, gx] = best

@@ -230,12 +230,12 @@ def test_batch_is_validated(batch):
 
 @needs_cpu
 def test_split_uneven_bands(monkeypatch):
-    # Three bands: block rows 2 + 2 + 3, processed rows 7 + 8 + 8.
+    # Three bands of unequal size: block rows 2 + 2 + 3, processed rows 6 + 6 + 11.
     monkeypatch.setattr("os.cpu_count", lambda: 3)
     rng = np.random.default_rng(8)
     g = geometry((23, 61), block_size=3, search_range=5, scale=1)
     stream = get_backend(CPU).open_stream(g, variant="split", batch=2)
-    assert stream.workers == 3
+    assert stream.workers == 3 and stream.bands == [(0, 2), (2, 4), (4, 7)]
     base = rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)
     frames = [base, np.roll(base, 2, axis=2), rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)]
     assert_matches_reference(run_pairs(stream, frames), frames, g)
@@ -278,4 +278,32 @@ def test_pruning_keeps_exact_ties_on_repeated_texture():
     outputs = run_pairs(stream, frames)
     assert_matches_reference(outputs, frames, g)
     assert (outputs[0][0].motion[:, 1:-1] == 1).all()
+    stream.close()
+
+
+@needs_cpu
+@pytest.mark.parametrize("texture", ["random", "period-3", "flat"])
+def test_pruned_start_guess_never_changes_the_result(texture):
+    # The pruned search starts from the motion map's previous contents; any contents must do.
+    rng = np.random.default_rng(12)
+    if texture == "random":
+        prev = rng.integers(0, 256, (20, 90), dtype=np.uint8)
+    elif texture == "period-3":
+        prev = np.tile(np.tile(np.array([10, 200, 90], np.uint8), 30), (20, 1))
+    else:
+        prev = np.full((20, 90), 40, np.uint8)
+    cur = np.roll(prev, 1, axis=1)
+    frames = [prev[None], cur[None]]
+    g = geometry(prev.shape, block_size=4, search_range=7, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="pruned")
+    stream.run(frames[0])
+    for trial in range(3):
+        guesses = rng.integers(-10, 11, (g.grid_height, g.grid_width), dtype=np.int32)
+        stream._maps.numpy()[0, 0] = guesses
+        stream.upload(frames[1])
+        stream.preprocess()
+        stream.match()
+        stream.reduce()
+        outputs = [stream.download(maps=True)]
+        assert_matches_reference(outputs, frames, g)
     stream.close()
