@@ -34,3 +34,6 @@ inline int motion_of_rank(int rank) { return (rank & 1) ? -((rank + 1) >> 1) : (
 
 /* Offset d fits when the candidate block x0 + d .. x0 + d + BLOCK_SIZE - 1 lies inside the frame. */
 inline bool offset_fits(int x0, int d) { return x0 + d >= 0 && x0 + d + BLOCK_SIZE <= PROC_W; }
+
+/* |a - b| of two pixels. Plain operators rather than abs_diff(), which PoCL calls out of line. */
+inline uint pixel_difference(uint a, uint b) { return a > b ? a - b : b - a; }

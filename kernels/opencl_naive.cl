@@ -20,7 +20,7 @@ __kernel void match_naive(__global const uchar *restrict prev, __global const uc
         int sad = 0;
         for (int r = 0; r < BLOCK_SIZE; ++r)
             for (int i = 0; i < BLOCK_SIZE; ++i)
-                sad += abs_diff(block[r * PITCH + i], candidate[r * PITCH + i]);
+                sad += pixel_difference(block[r * PITCH + i], candidate[r * PITCH + i]);
         if (sad < best_cost) {
             best_cost = sad;
             best_motion = m;

@@ -93,9 +93,12 @@ class OpenCLBackend(Backend):
     family = "opencl"
     VARIANTS = {
         "naive": "bbme.backends.opencl.naive:NaiveStream",
+        "tiled": "bbme.backends.opencl.tiled:TiledStream",
+        "cpu": "bbme.backends.opencl.cpu:CpuStream",
+        "pruned": "bbme.backends.opencl.pruned:PrunedStream",
     }
     #: The fastest variant measured on each kind of device.
-    DEFAULT_VARIANT = {"gpu": "naive", "cpu": "naive"}
+    DEFAULT_VARIANT = {"gpu": "tiled", "cpu": "cpu"}
 
     _opened: dict[str, "OpenCLBackend"] = {}
 

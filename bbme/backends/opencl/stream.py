@@ -116,6 +116,8 @@ class OpenCLStream(Stream):
     #: File in :mod:`bbme.kernels` holding the match kernel, and the kernel's name.
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
+    #: On CPU devices: (output pixels per preprocess work-item, work-items per work-group).
+    CPU_PREPROCESS: ClassVar[tuple[int, int]] = (256, 2)
 
     def __init__(self, backend, geometry, batch=1):
         batch = check_int("batch", batch, minimum=1)
@@ -204,7 +206,7 @@ class OpenCLStream(Stream):
         threshold_group = 1
         while threshold_group * 2 <= min(64, device.max_work_group_size):
             threshold_group *= 2
-        pre_pixels = 1 if self.is_gpu else 64
+        pre_pixels, pre_width = (1, 64) if self.is_gpu else self.CPU_PREPROCESS
         defines = dict(self.geometry_defines(), PRE_PIXELS=pre_pixels, TILE_X=tile[0], TILE_Y=tile[1],
                        THRESHOLD_GROUP=threshold_group)
         program = build_program(self.context, PIPELINE_SOURCE, defines)
@@ -215,7 +217,7 @@ class OpenCLStream(Stream):
             return Launch(kernel, global_size, local_size)
 
         pre_global = (-(-g.proc_width // pre_pixels), g.grid_height * g.block_size, self.batch)
-        pre_local = fit_local_size(device, (64, 1, 1) if self.is_gpu else (min(pre_global[0], 8), 1, 1))
+        pre_local = fit_local_size(device, (min(pre_global[0], pre_width), 1, 1))
         self._preprocess = [
             launch("preprocess", (self.frames_buffer, self.processed[slot]), pre_global, pre_local)
             for slot in (0, 1)

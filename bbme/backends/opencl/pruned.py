@@ -1,0 +1,45 @@
+"""The ``pruned`` OpenCL variant: exhaustive search that skips candidates which cannot win."""
+
+from __future__ import annotations
+
+import pyopencl as cl
+
+from .stream import Launch, OpenCLStream, build_program
+
+
+class PrunedStream(OpenCLStream):
+    """Successive elimination after x264's exhaustive search (``opencl_pruned.cl``).
+
+    ``|sum(block) - sum(candidate)|`` bounds a candidate's SAD from below, so a
+    candidate whose bound cannot beat the best so far in (SAD, rank) order is
+    skipped, and a SAD is abandoned once its partial sum cannot win. The sums
+    come from per-block-row prefix sums of each frame, computed once per frame
+    right after preprocessing and swapped with the frames by :meth:`advance`.
+    The block's motion in the previous frame is tried first, so that the bound
+    is tight from the start on steady motion.
+    """
+
+    MATCH_SOURCE = "opencl_pruned.cl"
+    MATCH_KERNEL = "match_pruned"
+
+    def allocate_extra(self):
+        g = self.geometry
+        size = 4 * self.batch * g.grid_height * (g.proc_width + 1)
+        self.strip_sums = [self.allocate(size) for _ in range(2)]
+
+    def match_arguments(self, previous, current):
+        return (self.processed[previous], self.processed[current], self.strip_sums[previous],
+                self.strip_sums[current], self.motion, self.cost)
+
+    def _build_match(self):
+        super()._build_match()
+        program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
+        self._strip_sums = []
+        for slot in (0, 1):
+            kernel = cl.Kernel(program, "strip_sums")
+            kernel.set_args(self.processed[slot], self.strip_sums[slot])
+            self._strip_sums.append(Launch(kernel, (self.geometry.grid_height, self.batch), None))
+
+    def preprocess(self):
+        super().preprocess()
+        self._strip_sums[self._slot].enqueue(self.queue)
