@@ -1,10 +1,11 @@
-"""Warp kernels shared by every Warp variant: preprocessing and block sums.
+"""Warp kernels shared by the Warp variants: preprocessing, block sums, SAD functions.
 
-All kernels take a leading ``row0`` argument and are launched over
-``(batch, rows, columns)``: the launch covers rows ``row0 .. row0 + rows - 1``
-of the output, so a launch can be split into bands of rows (the ``split``
-variant runs bands from several host threads). Everything is integer
-arithmetic, bit-exact with :mod:`bbme.reference`.
+The kernels take a leading ``row0`` argument and are launched over
+``(batch, rows, lanes)``: the launch covers output rows ``row0 .. row0 +
+rows - 1``, so it can be split into bands of rows (the ``split`` variant runs
+bands from several host threads), and ``lanes`` threads share each row,
+striding along it. Everything is integer arithmetic, bit-exact with
+:mod:`bbme.reference`.
 """
 
 from __future__ import annotations

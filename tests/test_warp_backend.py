@@ -63,7 +63,7 @@ def test_probe_lists_gpus_first_then_cpu():
         assert name in bbme.backends()
 
 
-@pytest.mark.parametrize("name", ["warp:gpu", "warp:cuda", "warp:cuda:x", "warp:cpu:0", "warp:", "warp:cuda:-1", "warpcpu"])
+@pytest.mark.parametrize("name", ["warp:gpu", "warp:cuda", "warp:cuda:x", "warp:cuda:01", "warp:cpu:0", "warp:", "warp:cuda:-1", "warpcpu"])
 def test_malformed_names_raise_value_error(name):
     with pytest.raises(ValueError, match="warp:cuda:N"):
         WarpBackend.open(name)

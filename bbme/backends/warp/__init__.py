@@ -16,7 +16,7 @@ from ..base import Backend, BackendUnavailableError
 __all__ = ["WarpBackend"]
 
 INSTALL_HINT = "pip install warp-lang"
-_NAME = re.compile(r"warp(?::(?:(cpu)|cuda:(\d+)))?")
+_NAME = re.compile(r"warp(?::(?:(cpu)|cuda:(0|[1-9][0-9]*)))?")
 
 
 def _warp():
