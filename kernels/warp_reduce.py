@@ -26,8 +26,6 @@ from functools import lru_cache
 
 import warp as wp
 
-MOTION, COST, MASK, IMAGE = 0, 1, 2, 3  # planes of the maps array
-
 
 def histogram_width(bins: int) -> int:
     """Compiled histogram tile width for ``bins`` bins: a power of two, at least 32."""

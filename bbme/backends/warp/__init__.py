@@ -10,6 +10,9 @@ from __future__ import annotations
 import os
 import platform
 import re
+import sys
+import tempfile
+from contextlib import contextmanager
 
 from ..base import Backend, BackendUnavailableError
 
@@ -19,6 +22,38 @@ INSTALL_HINT = "pip install warp-lang"
 _NAME = re.compile(r"warp(?::(?:(cpu)|cuda:(0|[1-9][0-9]*)))?")
 
 
+# Printed by Warp's native library straight to the stderr file descriptor on a
+# machine without a GPU driver; probe() reports the same as the reason instead.
+_NO_DRIVER_NOTICE = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+
+
+@contextmanager
+def _without_native_line(text: str):
+    """Hold back lines containing ``text`` that native code writes to fd 2; pass every other line on."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, AttributeError, ValueError):
+        yield
+        return
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield
+        finally:
+            try:
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            kept = [line for line in held.read().decode(errors="replace").splitlines(True) if text not in line]
+            if kept:
+                sys.stderr.write("".join(kept))
+                sys.stderr.flush()
+
+
 def _warp():
     """Import and initialise Warp once, without its start-up banner."""
     import warp as wp
@@ -26,7 +61,8 @@ def _warp():
     wp.config.quiet = True  # older Warp releases
     if hasattr(wp, "LOG_WARNING"):
         wp.config.log_level = wp.LOG_WARNING
-    wp.init()
+    with _without_native_line(_NO_DRIVER_NOTICE):
+        wp.init()
     return wp
 
 

@@ -1,9 +1,10 @@
 """The stream every Warp variant shares: buffers, upload, preprocess, reduce, download.
 
-A variant subclasses :class:`WarpStream` and implements :meth:`match` (and,
-where it needs more per-frame state, :meth:`preprocess` and :meth:`advance`).
-Everything a stream needs is allocated and compiled when it is opened;
-processing a frame allocates nothing on the device or the host.
+A variant subclasses :class:`WarpStream` and implements :meth:`match`. The
+launches of each step live in ``_preprocess_kernels``, ``_match_kernels`` and
+``_reduce_kernels``, which only enqueue work, so that the ``graph`` variant
+can capture them. Everything a stream needs is allocated and compiled when it
+is opened; processing a frame allocates nothing on the device or the host.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import numpy as np
 from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
+
+MOTION, COST, MASK, IMAGE = range(4)  # planes of the maps array, as the kernels write them
 
 
 class WarpStream(Stream):
@@ -210,10 +213,10 @@ class WarpStream(Stream):
             )
             if maps:
                 planes = self._maps_view[b]
-                out.motion = planes[0].copy()
-                out.cost = planes[1].copy()
-                out.mask = planes[2].astype(bool)
-                out.motion_image = planes[3].astype(np.uint8)
+                out.motion = planes[MOTION].copy()
+                out.cost = planes[COST].copy()
+                out.mask = planes[MASK].astype(bool)
+                out.motion_image = planes[IMAGE].astype(np.uint8)
             outputs.append(out)
         return outputs
 
