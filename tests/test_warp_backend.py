@@ -307,3 +307,16 @@ def test_pruned_start_guess_never_changes_the_result(texture):
         outputs = [stream.download(maps=True)]
         assert_matches_reference(outputs, frames, g)
     stream.close()
+
+
+def test_native_no_driver_notice_is_held_back_and_other_lines_pass(capfd):
+    import os
+
+    from bbme.backends.warp import _without_native_line
+
+    with _without_native_line("Warp CUDA warning: Could not find"):
+        os.write(2, b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver.\n")
+        os.write(2, b"another native message\n")
+    err = capfd.readouterr().err
+    assert "Could not find" not in err
+    assert "another native message" in err
