@@ -31,6 +31,8 @@ class TiledStream(OpenCLStream):
     MATCH_KERNEL = "match_tiled"
     #: Work-items per work-group to aim for.
     GROUP_TARGET = {"gpu": 256, "cpu": 64}
+    #: Bytes of local memory the staged rows may take; None derives it from the device.
+    LOCAL_MEMORY_BUDGET: int | None = None
 
     def __init__(self, backend, geometry, batch=1):
         self._group_limit = None
@@ -42,11 +44,14 @@ class TiledStream(OpenCLStream):
         limit = min(device.max_work_group_size, device.max_work_item_sizes[0],
                     self._group_limit or device.max_work_group_size,
                     self.GROUP_TARGET["gpu" if self.is_gpu else "cpu"])
+        # Lanes: the smallest power of two covering the candidates, within the limits.
         lanes = min(_power_of_two_at_most(max(1, limit)), MAX_LANES, _power_of_two_at_most(2 * candidates - 1))
         per_lane = -(-candidates // lanes)
         tile_blocks = max(1, min(g.grid_width, limit // lanes))
         # Leave a GPU room for two resident groups; PoCL's local memory is ordinary memory.
         budget = (device.local_mem_size // 2 if self.is_gpu else device.local_mem_size) - 8 * lanes * tile_blocks - 64
+        if self.LOCAL_MEMORY_BUDGET is not None:
+            budget = min(budget, self.LOCAL_MEMORY_BUDGET)
         while True:
             tile_w = tile_blocks * g.block_size
             per_row = tile_w + tile_w + 2 * self.search_extent

@@ -1,0 +1,315 @@
+"""The OpenCL family itself: names, errors, program cache, variants, memory, and each variant's
+internal paths (row chunks, candidate passes, wide sums, pruning guesses) against the reference.
+
+The cross-backend exactness suite is tests/test_conformance.py; these tests only run where an
+OpenCL device is present.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+import bbme
+from bbme import reference
+from bbme.backends import BackendUnavailableError, get_backend
+from bbme.backends.opencl import INSTALL_HINT, OpenCLBackend
+from bbme.params import Params
+from bbme.synthetic import SyntheticClip
+
+cl = pytest.importorskip("pyopencl")
+
+NAMES, REASONS = OpenCLBackend.probe()
+if not NAMES:
+    pytest.skip(f"no OpenCL device here: {REASONS}", allow_module_level=True)
+
+from bbme.backends.opencl import stream as stream_module  # noqa: E402  (needs pyopencl)
+from bbme.backends.opencl.tiled import TiledStream  # noqa: E402
+
+VARIANTS = ("naive", "tiled", "cpu", "pruned")
+CONCRETE = [n for n in NAMES if n != "opencl"]
+FIRST = CONCRETE[0]
+
+
+def reference_pairs(frames, geometry):
+    """(motion, cost) of the reference for each consecutive pair of frames."""
+    grey = [reference.preprocess(f, geometry.scale) for f in frames]
+    return [reference.block_match(p, c, geometry.block_size, geometry.search_range) for p, c in zip(grey, grey[1:])]
+
+
+def stream_pairs(stream, frames):
+    out = []
+    for i, frame in enumerate(frames):
+        result = stream.run(frame[None], maps=True)
+        if i:
+            out.append((result[0].motion, result[0].cost))
+    return out
+
+
+def assert_exact(stream, frames, geometry):
+    for (ref_motion, ref_cost), (motion, cost) in zip(reference_pairs(frames, geometry), stream_pairs(stream, frames)):
+        assert motion.dtype == np.int32 and cost.dtype == np.int32
+        np.testing.assert_array_equal(motion, ref_motion)
+        np.testing.assert_array_equal(cost, ref_cost)
+
+
+# -- names --------------------------------------------------------------------------------------
+
+def test_probe_lists_devices_gpus_first_then_the_alias():
+    assert NAMES[-1] == "opencl" and len(CONCRETE) >= 1
+    kinds = [get_backend(n).kind for n in CONCRETE]
+    assert kinds == sorted(kinds, key=lambda k: k != "gpu"), kinds
+    for name in CONCRETE:
+        assert OpenCLBackend.open(name).name == name
+    assert set(NAMES) <= set(bbme.backends())
+
+
+def test_alias_opens_the_first_gpu_else_the_first_cpu():
+    backend = OpenCLBackend.open("opencl")
+    assert backend.name == FIRST and backend is OpenCLBackend.open(FIRST)
+    detector = bbme.Detector(backend="opencl", scale=1)
+    assert detector.backend == FIRST
+
+
+def test_kind_and_description_follow_the_device():
+    for name in CONCRETE:
+        backend = get_backend(name)
+        device = backend.device
+        assert backend.kind == ("gpu" if device.type & cl.device_type.GPU else "cpu")
+        assert device.name.strip() in backend.description
+        assert backend.platform.name.strip() in backend.description
+
+
+@pytest.mark.parametrize("name", ["opencl:", "opencl:0", "opencl:a:0", "opencl:0:b", "opencl:0:0:0",
+                                  "opencl:-1:0", "opencl: 0:0", "opencl:0x1:0"])
+def test_malformed_names(name):
+    with pytest.raises(ValueError, match=r"'opencl' or 'opencl:P:D'") as info:
+        OpenCLBackend.open(name)
+    assert repr(name) in str(info.value)
+
+
+@pytest.mark.parametrize("name", ["opencl:99:0", "opencl:0:99"])
+def test_out_of_range_names_list_what_exists(name):
+    with pytest.raises(BackendUnavailableError) as info:
+        OpenCLBackend.open(name)
+    assert name in str(info.value)
+    for existing in CONCRETE:
+        assert existing in str(info.value)
+
+
+def test_without_pyopencl_probe_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyopencl", None)  # makes `import pyopencl` raise ImportError
+    names, reasons = OpenCLBackend.probe()
+    assert names == [] and INSTALL_HINT in reasons["opencl"]
+    with pytest.raises(BackendUnavailableError, match="pocl-binary-distribution"):
+        OpenCLBackend.open("opencl:0:0")
+
+
+@pytest.mark.parametrize("failure", ["empty", "not-found"])
+def test_without_platform_probe_says_what_to_install(monkeypatch, failure):
+    def no_platforms():
+        if failure == "empty":
+            return []
+        raise cl.LogicError("clGetPlatformIDs failed: PLATFORM_NOT_FOUND_KHR")
+
+    monkeypatch.setattr(cl, "get_platforms", no_platforms)
+    names, reasons = OpenCLBackend.probe()
+    assert names == [] and "no OpenCL platform" in reasons["opencl"] and INSTALL_HINT in reasons["opencl"]
+    with pytest.raises(BackendUnavailableError, match="no OpenCL platform"):
+        OpenCLBackend.open("opencl")
+
+
+def test_no_gpu_is_reported_where_there_is_none():
+    has_gpu = any(get_backend(n).kind == "gpu" for n in CONCRETE)
+    assert ("opencl:gpu" in REASONS) == (not has_gpu)
+
+
+# -- variants -----------------------------------------------------------------------------------
+
+def test_variant_listing_and_default_by_device_kind():
+    for name in CONCRETE:
+        listed = bbme.variants(name)
+        assert sorted(listed) == sorted(VARIANTS)
+        assert listed[0] == ("tiled" if get_backend(name).kind == "gpu" else "cpu")
+    with pytest.raises(ValueError, match=r"variant must be one of .*'fastest'"):
+        bbme.Detector(backend=FIRST, variant="fastest")
+
+
+# -- programs and kernels -----------------------------------------------------------------------
+
+def test_programs_are_cached_per_context_source_and_geometry():
+    backend = get_backend(FIRST)
+    defines = {"HEIGHT": 16, "WIDTH": 24, "CHANNELS": 1, "SCALE": 1, "PROC_H": 16, "PROC_W": 24,
+               "PITCH": 64, "PAD": 0, "BLOCK_SIZE": 8, "SEARCH_RANGE": 3, "SEARCH_EXTENT": 3,
+               "GRID_H": 2, "GRID_W": 3, "BINS": 4}
+    first = stream_module.build_program(backend.context, "opencl_naive.cl", defines)
+    count = stream_module.cached_program_count(backend.context)
+    assert stream_module.build_program(backend.context, "opencl_naive.cl", dict(reversed(defines.items()))) is first
+    assert stream_module.cached_program_count(backend.context) == count
+    other_geometry = stream_module.build_program(backend.context, "opencl_naive.cl", dict(defines, SEARCH_RANGE=4))
+    assert other_geometry is not first
+    other_context = cl.Context([backend.device])
+    assert stream_module.cached_program_count(other_context) == 0
+    assert stream_module.build_program(other_context, "opencl_naive.cl", defines) is not first
+    assert stream_module.cached_program_count(other_context) == 1
+
+
+def test_a_second_stream_of_the_same_geometry_builds_nothing(monkeypatch):
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=8, search_range=4, scale=1).geometry((32, 48))
+    backend.open_stream(geometry, variant="cpu").close()
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("a program was built although one is cached")
+
+    monkeypatch.setattr(stream_module.cl, "Program", no_build)
+    backend.open_stream(geometry, variant="cpu").close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_processing_builds_and_allocates_nothing(monkeypatch, variant):
+    clip = SyntheticClip(4, height=64, width=96, seed=2)
+    detector = bbme.Detector(backend=FIRST, variant=variant, block_size=8, search_range=6, scale=1)
+    detector.process(clip[0])
+    start = detector.memory()
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("built or allocated while processing frames")
+
+    for name in ("Program", "Kernel", "Buffer"):
+        monkeypatch.setattr(stream_module.cl, name, forbidden)
+    for i in range(1, 4):
+        assert detector.process(clip[i]) is not None
+    assert detector.memory() == start
+
+
+# -- memory and lifetime ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_memory_is_constant_and_scales_with_the_batch(variant):
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=8, search_range=8, scale=2).geometry((96, 128, 3))
+    clip = SyntheticClip(6, height=96, width=128, seed=1)
+    one = backend.open_stream(geometry, variant=variant, batch=1)
+    three = backend.open_stream(geometry, variant=variant, batch=3)
+    start = one.memory()
+    assert start["device"] > 0 and start["host"] > 0
+    for frame in clip:
+        one.run(frame[None], maps=False)
+        three.run(np.stack([frame] * 3), maps=True)
+    assert one.memory() == start
+    # Everything but the compiled kernels is per stream of the batch.
+    assert three.memory()["device"] == 3 * start["device"]
+    assert three.memory()["host"] == 3 * start["host"]
+    one.close()
+    three.close()
+
+
+def test_close_releases_and_refuses_further_steps():
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=4, search_range=2, scale=1).geometry((16, 16))
+    stream = backend.open_stream(geometry, variant="naive")
+    stream.run(np.zeros((1, 16, 16), np.uint8))
+    stream.close()
+    assert stream.memory() == {"device": 0, "host": 0}
+    stream.close()  # twice is harmless
+    with pytest.raises(RuntimeError, match="closed"):
+        stream.upload(np.zeros((1, 16, 16), np.uint8))
+
+
+@pytest.mark.parametrize("frames, error, words", [
+    (np.zeros((2, 16, 16), np.uint8), ValueError, ["frames", "(1, 16, 16)", "(2, 16, 16)"]),
+    (np.zeros((1, 16, 16, 3), np.uint8), ValueError, ["frames", "(1, 16, 16, 3)"]),
+    (np.zeros((1, 16, 16), np.int16), TypeError, ["frames", "uint8", "int16"]),
+    ([[0] * 16] * 16, TypeError, ["frames", "numpy.ndarray", "list"]),
+])
+def test_stream_upload_validates_before_any_device_work(frames, error, words):
+    stream = get_backend(FIRST).open_stream(Params(block_size=4, search_range=2, scale=1).geometry((16, 16)), variant="cpu")
+    with pytest.raises(error) as info:
+        stream.upload(frames)
+    for word in words:
+        assert word in str(info.value)
+    stream.close()
+
+
+# -- each variant's internal paths, against the reference ---------------------------------------
+
+def noise_then_shift(rng, shape, shift, count=3):
+    base = rng.integers(0, 256, shape, dtype=np.uint8)
+    frames = [base]
+    for _ in range(count - 1):
+        frames.append(np.roll(frames[-1], shift, axis=1))
+    frames.append(rng.integers(0, 256, shape, dtype=np.uint8))
+    return frames
+
+
+@pytest.mark.parametrize("block_size, search_range, width", [
+    (16, 32, 200),   # the 16-bit path, one pass of 5 candidate vectors
+    (8, 150, 400),   # 19 candidate vectors: 3 passes
+    (12, 9, 100),    # a block size outside the vectorised 8/16, 16-bit lanes
+    (24, 10, 150),   # 32-bit lanes
+    (1, 4, 30),      # one-pixel blocks
+])
+def test_cpu_variant_paths(block_size, search_range, width):
+    rng = np.random.default_rng(block_size * 1000 + search_range)
+    shape = (block_size * 3 + 1, width)
+    geometry = Params(block_size=block_size, search_range=search_range, scale=1).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="cpu")
+    assert_exact(stream, noise_then_shift(rng, shape, 3), geometry)
+
+
+@pytest.mark.parametrize("budget", [None, 100, 40])
+def test_tiled_variant_stages_rows_in_chunks_when_local_memory_is_short(monkeypatch, budget):
+    monkeypatch.setattr(TiledStream, "LOCAL_MEMORY_BUDGET", budget)
+    rng = np.random.default_rng(7)
+    shape = (33, 90)
+    geometry = Params(block_size=8, search_range=7, scale=1).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="tiled")
+    tiling = stream.match_defines()
+    if budget is not None:
+        assert tiling["CHUNK_ROWS"] < 8
+    assert_exact(stream, noise_then_shift(rng, shape, -2), geometry)
+
+
+def test_tiled_variant_refuses_a_strip_beyond_local_memory(monkeypatch):
+    monkeypatch.setattr(TiledStream, "LOCAL_MEMORY_BUDGET", 10)
+    geometry = Params(block_size=8, search_range=7, scale=1).geometry((16, 90))
+    with pytest.raises(ValueError, match="variant 'tiled' cannot stage"):
+        get_backend(FIRST).open_stream(geometry, variant="tiled")
+
+
+def test_pruned_variant_is_exact_whatever_its_first_guess():
+    # Steady motion makes the previous frame's motion a perfect guess; then a change of
+    # direction and pure noise make it a wrong one.
+    rng = np.random.default_rng(3)
+    shape = (48, 160)
+    base = rng.integers(0, 256, shape, dtype=np.uint8)
+    frames = [base, np.roll(base, 4, axis=1), np.roll(base, 8, axis=1), np.roll(base, 5, axis=1),
+              rng.integers(0, 256, shape, dtype=np.uint8), np.full(shape, 9, np.uint8)]
+    geometry = Params(block_size=8, search_range=12, scale=1).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="pruned")
+    assert_exact(stream, frames, geometry)
+    # After a reset the stale motion field is only a guess, never a result.
+    stream.reset()
+    assert_exact(stream, frames[::-1], geometry)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_batch_streams_stay_independent(variant):
+    rng = np.random.default_rng(5)
+    shape = (40, 72, 3)
+    geometry = Params(block_size=4, search_range=5, scale=2).geometry(shape)
+    streams = [noise_then_shift(rng, shape, s, count=3) for s in (2, -4, 0)]
+    stream = get_backend(FIRST).open_stream(geometry, variant=variant, batch=3)
+    batched = [stream.run(np.stack(frames), maps=True) for frames in zip(*streams)][1:]
+    for s, frames in enumerate(streams):
+        for (ref_motion, ref_cost), outputs in zip(reference_pairs(frames, geometry), batched):
+            np.testing.assert_array_equal(outputs[s].motion, ref_motion)
+            np.testing.assert_array_equal(outputs[s].cost, ref_cost)
+            ref = reference.reduce(ref_motion, geometry.search_range)
+            np.testing.assert_array_equal(outputs[s].histogram, ref["histogram"])
+            assert outputs[s].threshold == ref["threshold"]
+            np.testing.assert_array_equal(outputs[s].projection, ref["projection"])
+    stream.close()
