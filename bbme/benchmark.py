@@ -406,6 +406,14 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def _load_average() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages: other work on the machine skews every figure."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
 def machine_info(backend_names: Iterable[str] = ()) -> dict:
     """CPU model and cores, and the GPUs named by the backends' descriptions."""
     try:
@@ -421,7 +429,7 @@ def machine_info(backend_names: Iterable[str] = ()) -> dict:
         if backend.kind == "gpu":
             gpus.append(f"{name}: {backend.description}")
     info = {"cpu": _cpu_model(), "logical_cores": os.cpu_count(), "usable_cores": usable,
-            "platform": platform.platform(), "gpus": gpus}
+            "platform": platform.platform(), "gpus": gpus, "load_average_start": _load_average()}
     try:
         import cv2
 
@@ -779,6 +787,7 @@ def run_benchmarks(*, configs=None, backends=None, variants=None, quick: bool = 
                 report.errors.append(f"{name}/{variant} at {config_name}: {type(exc).__name__}: {exc}")
                 log(f"  {name}/{variant} {config_name}: FAILED: {type(exc).__name__}: {exc}")
     _cached_frames.cache_clear()
+    report.machine["load_average_end"] = _load_average()
     _ratios(report)
     report.elapsed_s = time.perf_counter() - started
     return report
@@ -871,7 +880,8 @@ def format_report(report: Report, *, markdown: bool = False) -> str:
             f"Machine: {mach['cpu']}, {mach['usable_cores']} usable cores of {mach['logical_cores']}, "
             f"{mach['platform']}" + (f"; GPUs: {'; '.join(mach['gpus'])}" if mach["gpus"] else "; no GPU"),
             "", "Versions: " + ", ".join(f"{k} {v}" for k, v in ver.items()), "",
-            f"OpenCV threads: {mach.get('opencv_threads', '-')} (OpenCV's default).", "",
+            f"OpenCV threads: {mach.get('opencv_threads', '-')} (OpenCV's default). Load average (1, 5, 15 min) "
+            f"at the start {mach.get('load_average_start')}, at the end {mach.get('load_average_end')}.", "",
         ]
     parts.append("Configurations: " + "; ".join(f"{name} = {c['label']}" for name, c in report.configs.items()))
     parts.append(f"Each figure: median over the timed frames, {report.settings['seconds_per_measurement']} s "
