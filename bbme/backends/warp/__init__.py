@@ -97,7 +97,8 @@ class WarpBackend(Backend):
     """One Warp device. ``device`` is the ``warp.Device``."""
 
     family = "warp"
-    #: Every variant, fastest first; :meth:`variants` lists those this device runs.
+    #: Every variant; :meth:`variants` lists those the device runs (``graph`` replays
+    #: CUDA graphs on a GPU and Warp's recorded launches on the CPU).
     VARIANTS = {
         "graph": "bbme.backends.warp.graph:GraphStream",
         "split": "bbme.backends.warp.split:SplitStream",
@@ -105,9 +106,12 @@ class WarpBackend(Backend):
         "tiled": "bbme.backends.warp.tiled:TiledStream",
         "naive": "bbme.backends.warp.naive:NaiveStream",
     }
+    #: Variants only one kind of device runs (``split`` parallelises host-side launches).
     CUDA_ONLY = frozenset()
     CPU_ONLY = frozenset({"split"})
-    #: The default variant per kind of device: the fastest there.
+    #: The default variant per kind of device: the fastest there. On the CPU the
+    #: pruned search on every core; on a GPU, where a frame's kernels take
+    #: microseconds, one graph launch instead of five launches.
     DEFAULTS = {"gpu": "graph", "cpu": "split"}
 
     def __init__(self, name: str, *, kind: str, description: str, device):
