@@ -107,7 +107,7 @@ class OpenCLBackend(Backend):
         kind = "gpu" if _is_gpu(cl, device) else "cpu"
         description = (
             f"OpenCL {kind.upper()} {device.name.strip()} ({device.max_compute_units} compute units) "
-            f"on platform {platform.name.strip()} ({platform.version.strip()})"
+            f"on platform {platform.name.strip()} ({' '.join(platform.version.split()[:4])})"
         )
         super().__init__(name, kind=kind, description=description)
         self.device = device

@@ -40,6 +40,9 @@ class PrunedStream(OpenCLStream):
             kernel.set_args(self.processed[slot], self.strip_sums[slot])
             self._strip_sums.append(Launch(kernel, (self.geometry.grid_height, self.batch), None))
 
+    def launches(self):
+        return super().launches() + self._strip_sums
+
     def preprocess(self):
         super().preprocess()
         self._strip_sums[self._slot].enqueue(self.queue)

@@ -139,7 +139,7 @@ class OpenCLStream(Stream):
 
         grid = batch * g.grid_height * g.grid_width
         self.small_size = g.bins + 1 + 3 * g.grid_width
-        self.frames_buffer = self.allocate(batch * g.height * g.width * g.channels, zero=False)
+        self.frames_buffer = self.allocate(batch * g.height * g.width * g.channels)
         self.processed = [self.allocate(batch * g.proc_height * self.pitch) for _ in range(2)]
         self.motion = self.allocate(4 * grid)
         self.cost = self.allocate(4 * grid)
@@ -157,7 +157,7 @@ class OpenCLStream(Stream):
         self.allocate_extra()
         self._build_pipeline()
         self._build_match()
-        self.queue.finish()
+        self._warm_up()
 
     # -- hooks for variants -------------------------------------------------------------
     def frame_padding(self) -> tuple[int, int]:
@@ -238,6 +238,18 @@ class OpenCLStream(Stream):
             kernel = cl.Kernel(program, self.MATCH_KERNEL)
             kernel.set_args(*self.match_arguments(1 - current, current))
             self._match.append(Launch(kernel, self.match_global_size(), local))
+
+    def launches(self) -> list[Launch]:
+        """Every kernel launch the stream may enqueue, for both roles of the processed buffers."""
+        return self._preprocess + self._match + self._reduce
+
+    def _warm_up(self) -> None:
+        # Some drivers finish compiling a kernel at its first launch (PoCL generates the
+        # work-group function for each local size then): launch everything once on the zeroed
+        # buffers so that no compilation happens while frames are processed.
+        for launch in self.launches():
+            launch.enqueue(self.queue)
+        self.queue.finish()
 
     # -- steps --------------------------------------------------------------------------
     def _check_open(self) -> None:
