@@ -249,3 +249,34 @@ def test_bad_frame_same_error_and_state_kept(engine, bad):
     (ref_error, ref_result), (dev_error, dev_result) = outcomes
     assert dev_error == ref_error
     assert_same_result(ref_result, dev_result)
+
+
+def test_preloaded_frames(engine):
+    # Frames kept on the device (preload / use_preloaded) give the same results as uploads.
+    from bbme import reference
+    from bbme.backends import get_backend
+    from bbme.params import Params
+
+    backend, variant = engine
+    clip = np.stack(list(SyntheticClip(4, height=96, width=128, seed=8)))
+    geometry = Params(block_size=8, search_range=8, scale=1).geometry(clip.shape[1:])
+    stream = get_backend(backend).open_stream(geometry, variant=variant, batch=1)
+    try:
+        stream.preload(clip[:, None])
+        outputs = []
+        for k in (1, 0, 3, 2):
+            stream.use_preloaded(k)
+            stream.preprocess()
+            if stream.primed:
+                stream.match()
+                stream.reduce()
+                outputs.append(stream.download(maps=True)[0])
+            stream.primed = True
+            stream.advance()
+    finally:
+        stream.close()
+    for (a, b), out in zip(((1, 0), (0, 3), (3, 2)), outputs):
+        ref = reference.process_pair(clip[a], clip[b], geometry)
+        for name in ("motion", "cost", "histogram", "projection", "column_top", "column_bottom"):
+            assert_same_array(name, ref[name], getattr(out, name))
+        assert out.threshold == ref["threshold"]

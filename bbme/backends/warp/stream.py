@@ -166,6 +166,31 @@ class WarpStream(Stream):
         else:
             np.copyto(self._input_view, frames)
 
+    @property
+    def resident_preload(self) -> bool:
+        """On CUDA, preloaded frames stay in device memory (on the CPU, device memory is host memory)."""
+        return self.is_cuda
+
+    def preload(self, frame_sets: np.ndarray) -> None:
+        """Keep ``frame_sets`` (K, batch, H, W[, 3]) uint8 in device memory for :meth:`use_preloaded`."""
+        self._check_open()
+        frame_sets = np.ascontiguousarray(frame_sets)
+        if frame_sets.dtype != np.uint8 or frame_sets.shape[1:] != self._input_shape:
+            raise ValueError(f"frame_sets must have shape (K, {', '.join(map(str, self._input_shape))}) "
+                             f"and dtype uint8, got {frame_sets.shape} {frame_sets.dtype}")
+        # Flat, since Warp arrays have at most four dimensions; use_preloaded copies by offset.
+        sets = self._wp.array(frame_sets.ravel(), dtype=self._wp.uint8, device=self.device)
+        self._device_arrays["preloaded"] = sets
+        self._preloaded = sets
+
+    def use_preloaded(self, k: int) -> None:
+        """Copy preloaded set ``k`` into the input buffer on the device; the graphs keep reading that buffer."""
+        self._check_open()
+        size = self._frames.size
+        if not 0 <= k < self._preloaded.size // size:
+            raise IndexError(f"k must be in [0, {self._preloaded.size // size}), got {k}")
+        self._wp.copy(self._frames, self._preloaded, src_offset=k * size, count=size)
+
     def _preprocess_kernels(self, slot: int) -> None:
         """Preprocess the uploaded frames into processed-frame buffer ``slot``."""
         g = self.geometry
