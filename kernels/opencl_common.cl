@@ -27,13 +27,13 @@
 #define SMALL_SIZE (SMALL_BOTTOM + GRID_W)
 
 /* Tie-break rank of a motion (bbme.reference.motion_rank): 0, -1, +1, -2, +2 ... -> 0, 1, 2, 3, 4 ... */
-inline int motion_rank(int m) { return m >= 0 ? 2 * m : -2 * m - 1; }
+int motion_rank(int m) { return m >= 0 ? 2 * m : -2 * m - 1; }
 
 /* The motion of a rank: the inverse of motion_rank. */
-inline int motion_of_rank(int rank) { return (rank & 1) ? -((rank + 1) >> 1) : (rank >> 1); }
+int motion_of_rank(int rank) { return (rank & 1) ? -((rank + 1) >> 1) : (rank >> 1); }
 
 /* Offset d fits when the candidate block x0 + d .. x0 + d + BLOCK_SIZE - 1 lies inside the frame. */
-inline bool offset_fits(int x0, int d) { return x0 + d >= 0 && x0 + d + BLOCK_SIZE <= PROC_W; }
+bool offset_fits(int x0, int d) { return x0 + d >= 0 && x0 + d + BLOCK_SIZE <= PROC_W; }
 
 /* |a - b| of two pixels. Plain operators rather than abs_diff(), which PoCL calls out of line. */
-inline uint pixel_difference(uint a, uint b) { return a > b ? a - b : b - a; }
+uint pixel_difference(uint a, uint b) { return a > b ? a - b : b - a; }

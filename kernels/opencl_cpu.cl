@@ -35,11 +35,11 @@ typedef uchar16 __attribute__((aligned(1))) unaligned_uchar16;
 
 /* |a - b| per lane as max - min with plain operators: PoCL calls its abs_diff() out of line,
  * while this compiles to three byte instructions. */
-inline uchar16 abs_difference(uchar16 a, uchar16 b) { return (a > b ? a : b) - (a > b ? b : a); }
+uchar16 abs_difference(uchar16 a, uchar16 b) { return (a > b ? a : b) - (a > b ? b : a); }
 
 /* Lane by lane, keep candidate j = first_j + lane (its SAD in sad) where it fits in the frame and
  * beats the best so far in (SAD, rank) order. */
-inline void keep_better(uint8 sad, int first_j, int first_fit, int last_fit, uint8 *best_sad, uint8 *best_rank)
+void keep_better(uint8 sad, int first_j, int first_fit, int last_fit, uint8 *best_sad, uint8 *best_rank)
 {
     const int8 j = (int8)(first_j) + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
     const int8 m = (int8)(SEARCH_EXTENT) - j; /* motion = -d */
@@ -62,8 +62,9 @@ __kernel void match_cpu(__global const uchar *restrict prev, __global const ucha
         __global const uchar *block = cur + row0 + x0;
         __global const uchar *window = prev + row0 + x0 - SEARCH_EXTENT;
         /* Candidate j fits when 0 <= x0 + d and x0 + d + S <= PROC_W, d = j - SEARCH_EXTENT. */
-        const int first_fit = max(0, SEARCH_EXTENT - x0);
-        const int last_fit = min(CANDIDATES - 1, PROC_W - BLOCK_SIZE - x0 + SEARCH_EXTENT);
+        const int first_fit = x0 < SEARCH_EXTENT ? SEARCH_EXTENT - x0 : 0;
+        const int last_fit = PROC_W - BLOCK_SIZE - x0 < SEARCH_EXTENT ? PROC_W - BLOCK_SIZE - x0 + SEARCH_EXTENT
+                                                                      : CANDIDATES - 1;
         uint8 best_sad = (uint8)(UINT_MAX), best_rank = (uint8)(UINT_MAX);
         for (int c = 0; c < CHUNKS; ++c) {
 #if WIDE_SUMS

@@ -5,7 +5,7 @@
  */
 
 /* Grey of one input pixel: OpenCV's 14-bit BT.601 integer formula for BGR, the value for grey. */
-inline uint grey_at(__global const uchar *pixel)
+uint grey_at(__global const uchar *pixel)
 {
 #if CHANNELS == 3
     return (1868u * pixel[0] + 9617u * pixel[1] + 4899u * pixel[2] + 8192u) >> 14;

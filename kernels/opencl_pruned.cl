@@ -35,7 +35,7 @@ __kernel void strip_sums(__global const uchar *restrict frame, __global uint *re
 
 /* SAD of the block at block_pixels against the candidate at candidate_pixels, or a partial sum
  * that already shows it cannot beat (best_sad, best_rank) with its rank. */
-inline uint pruned_sad(__global const uchar *block_pixels, __global const uchar *candidate_pixels,
+uint pruned_sad(__global const uchar *block_pixels, __global const uchar *candidate_pixels,
                        uint rank, uint best_sad, uint best_rank)
 {
     uint sad = 0;
