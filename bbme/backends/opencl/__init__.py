@@ -97,7 +97,8 @@ class OpenCLBackend(Backend):
         "cpu": "bbme.backends.opencl.cpu:CpuStream",
         "pruned": "bbme.backends.opencl.pruned:PrunedStream",
     }
-    #: The fastest variant measured on each kind of device.
+    #: Default variant per kind of device: on CPUs the fastest measured (PoCL), on GPUs the
+    #: local-memory tiles.
     DEFAULT_VARIANT = {"gpu": "tiled", "cpu": "cpu"}
 
     _opened: dict[str, "OpenCLBackend"] = {}
@@ -105,8 +106,11 @@ class OpenCLBackend(Backend):
     def __init__(self, name: str, *, device, platform):
         cl = _import_pyopencl()
         kind = "gpu" if _is_gpu(cl, device) else "cpu"
+        device_type = next((label for label, bit in (("GPU", cl.device_type.GPU), ("CPU", cl.device_type.CPU),
+                                                     ("accelerator", cl.device_type.ACCELERATOR))
+                            if device.type & bit), "device")
         description = (
-            f"OpenCL {kind.upper()} {device.name.strip()} ({device.max_compute_units} compute units) "
+            f"OpenCL {device_type} {device.name.strip()} ({device.max_compute_units} compute units) "
             f"on platform {platform.name.strip()} ({' '.join(platform.version.split()[:4])})"
         )
         super().__init__(name, kind=kind, description=description)

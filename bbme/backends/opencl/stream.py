@@ -183,11 +183,10 @@ class OpenCLStream(Stream):
         return self.processed[previous], self.processed[current], self.motion, self.cost
 
     # -- construction -------------------------------------------------------------------
-    def allocate(self, nbytes: int, *, zero: bool = True) -> cl.Buffer:
-        """A device buffer of ``nbytes`` (at least 1), zero-filled unless ``zero`` is False."""
+    def allocate(self, nbytes: int) -> cl.Buffer:
+        """A zero-filled device buffer of ``nbytes`` (at least 1), counted by :meth:`memory`."""
         buffer = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, size=max(1, int(nbytes)))
-        if zero:
-            cl.enqueue_fill_buffer(self.queue, buffer, np.uint8(0), 0, buffer.size)
+        cl.enqueue_fill_buffer(self.queue, buffer, np.uint8(0), 0, buffer.size)
         self._buffers.append(buffer)
         return buffer
 
