@@ -18,11 +18,15 @@ SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
 def kernel_engines() -> list[tuple[str, str]]:
-    """(backend, variant) for every bit-exact kernel backend and variant usable here."""
+    """(backend, variant) for every bit-exact kernel backend and variant usable here.
+
+    Aliases (``opencl`` for the concrete ``opencl:P:D`` it opens) are left out:
+    they run the same device twice.
+    """
     engines = []
     for name in bbme.backends():
         backend = get_backend(name)
-        if backend.exact and backend.family != "numpy":
+        if backend.exact and backend.family != "numpy" and backend.name == name:
             engines.extend((name, variant) for variant in bbme.variants(name))
     return engines
 

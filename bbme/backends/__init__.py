@@ -54,8 +54,8 @@ def _probe(family: str) -> tuple[tuple[str, ...], tuple[tuple[str, str], ...]]:
 def backends() -> list[str]:
     """Backend names usable here, each a valid ``backend=`` value.
 
-    The bit-exact kernel backends come first, fastest kind of device first;
-    ``numpy`` (the reference) and comparison engines last.
+    In registry order (the reference, the kernel families, comparison
+    engines); within a family, GPUs first.
     """
     out = []
     for family in FAMILIES:
@@ -78,7 +78,13 @@ def variants(name: str) -> list[str]:
     return [default] + [v for v in backend.variants() if v != default]
 
 
-_AUTO_ORDER = ("gpu", "cpu")
+#: What ``auto`` prefers: any GPU before any CPU, then the families in the order
+#: measured fastest on that kind of device (bench/results/: on a 2-core CPU,
+#: OpenCL's ``cpu`` variant on PoCL runs several times faster than Warp's CPU path).
+AUTO_PREFERENCE: dict[str, tuple[str, ...]] = {
+    "gpu": ("warp", "opencl"),
+    "cpu": ("opencl", "warp"),
+}
 
 
 def resolve(name: str = "auto") -> tuple[Backend, str | None]:
@@ -90,18 +96,17 @@ def resolve(name: str = "auto") -> tuple[Backend, str | None]:
     if name != "auto":
         return get_backend(name), None
     candidates = [get_backend(n) for n in backends()]
-    exact = [b for b in candidates if b.exact and b.family != "numpy"]
-    for kind in _AUTO_ORDER:
-        found = [b for b in exact if b.kind == kind]
+    chosen = get_backend("numpy")
+    for kind, families in AUTO_PREFERENCE.items():
+        found = [b for f in families for b in candidates if b.family == f and b.kind == kind and b.exact]
         if found:
             chosen = found[0]
             break
-    else:
-        chosen = get_backend("numpy")
     note = None
     if chosen.kind != "gpu":
-        gpu_reasons = {k: v for k, v in unavailable().items() if "cuda" in k or "gpu" in k.lower() or k.startswith("opencl")}
-        why = "; ".join(f"{k}: {v}" for k, v in gpu_reasons.items()) or "no GPU device was found"
+        gpu_families = {f for families in AUTO_PREFERENCE.values() for f in families}
+        why = "; ".join(f"{k}: {v}" for k, v in unavailable().items()
+                        if k.split(":", 1)[0] in gpu_families) or "no GPU device was found"
         note = f"bbme: backend='auto' found no GPU and runs on the CPU with {chosen.name!r} ({why})"
     log.info("bbme: backend='auto' chose %s (%s)", chosen.name, chosen.description)
     return chosen, note
