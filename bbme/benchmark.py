@@ -441,7 +441,7 @@ def machine_info(backend_names: Iterable[str] = ()) -> dict:
 
 def versions() -> dict:
     """Versions of Python and the packages the backends run on (None where not installed)."""
-    out = {"python": platform.python_version(), "bbme": __version__}
+    out = {"python": platform.python_version(), "bbme": __version__, "source": source_revision()}
     for key, dist in (("numpy", "numpy"), ("opencv", "opencv-python-headless"), ("warp", "warp-lang"),
                       ("pyopencl", "pyopencl"), ("pocl", "pocl-binary-distribution"),
                       ("pytest-benchmark", "pytest-benchmark")):
@@ -457,6 +457,21 @@ def versions() -> dict:
         except ImportError:
             pass
     return out
+
+
+def source_revision() -> str | None:
+    """The git commit of the source tree being measured, with ``+dirty`` for uncommitted changes."""
+    import subprocess
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=here, capture_output=True,
+                                text=True, timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+                               cwd=os.path.dirname(here), capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("+dirty" if dirty else "") if commit else None
 
 
 def _rss_bytes() -> int:
