@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The GPU pass, on a machine with an NVIDIA GPU and bbme's dependencies importable
+# (warp-lang, pyopencl, numpy, opencv, pytest, hypothesis):
+#
+#   bash bench/gpu_run.sh [tests|bench|all]     (default all)
+#
+# Installs bbme from this tree (no dependencies fetched), records the machine, runs the
+# conformance suite on every backend usable there (the GPU ones included) and the GPU
+# benchmarks. Everything is written under $OUT (default ./gpu-out).
+set -uo pipefail
+what=${1:-all}
+OUT=${OUT:-gpu-out}
+mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1
+python3 -m pip install -q --no-deps --no-build-isolation -e . >"$OUT/install.log" 2>&1 \
+  || { cat "$OUT/install.log"; exit 1; }
+
+{
+  date -u
+  nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv
+  python3 - <<'PY'
+import platform, numpy, cv2
+import bbme
+print("python", platform.python_version(), "| numpy", numpy.__version__, "| opencv", cv2.__version__)
+for mod in ("warp", "pyopencl"):
+    try:
+        print(mod, __import__(mod).__version__)
+    except Exception as exc:
+        print(mod, "unavailable:", exc)
+print("backends:", bbme.backends())
+for name, why in bbme.unavailable().items():
+    print("  unavailable", name, "-", why)
+PY
+} 2>&1 | tee "$OUT/machine.txt"
+
+status=0
+if [ "$what" = tests ] || [ "$what" = all ]; then
+  python3 -m pytest -q -p no:cacheprovider tests/test_conformance.py tests/test_warp_backend.py \
+    2>&1 | tee "$OUT/conformance.txt"
+  status=${PIPESTATUS[0]}
+fi
+if [ "$what" = bench ] || [ "$what" = all ]; then
+  gpus=$(python3 -c "import bbme; from bbme.backends import get_backend; print(','.join(n for n in bbme.backends() if get_backend(n).kind == 'gpu'))")
+  bbme bench --backends "numpy,opencv-stereobm,$gpus" --batch 64 \
+    --json "$OUT/bench-gpu.json" --markdown "$OUT/bench-gpu.md" 2>&1 | tee "$OUT/bench.txt"
+  [ "${PIPESTATUS[0]}" = 0 ] || status=1
+fi
+exit "$status"
