@@ -503,14 +503,20 @@ def _time_frames(frame: Callable[[], None], count: int, before: Callable[[], Non
 
 
 def _warm_up(frame: Callable[[], None], budget_s: float, before: Callable[[], None] = lambda: None) -> float:
-    """Run two frames (the first may compile or allocate); the last one's seconds.
+    """Run frames untimed until a tenth of the budget has passed, two at least; seconds per frame.
 
-    A frame slower than the whole budget is run once only.
+    The first frame may compile, allocate or wake a GPU's clocks, so the
+    estimate is the median of the frames after it. A first frame slower than
+    the whole budget is run once only (and is the estimate).
     """
     first = _time_frames(frame, 1, before)[0]
     if first > budget_s:
         return first
-    return _time_frames(frame, 1, before)[0]
+    times, spent = [], first
+    while len(times) < 1 or spent < budget_s / 10:
+        times += _time_frames(frame, 1, before)
+        spent += times[-1]
+    return statistics.median(times)
 
 
 @dataclass
@@ -518,7 +524,7 @@ class _Settings:
     seconds: float
     frames: int | None
     batch: int
-    max_frames: int = 400
+    max_frames: int = 2000
 
 
 def _measure_engine(report: Report, name: str, variant: str, config: BenchConfig, s: _Settings,
@@ -726,7 +732,7 @@ def select_engines(backends=None, variants=None) -> tuple[list[str], list[tuple[
     return names, engines
 
 
-def frames_to_time(frame: Callable[[], None], budget_s: float, *, minimum: int = 2, maximum: int = 400,
+def frames_to_time(frame: Callable[[], None], budget_s: float, *, minimum: int = 2, maximum: int = 2000,
                    before: Callable[[], None] = lambda: None) -> int:
     """Warm up with :func:`_warm_up` and return how many frames fit ``budget_s`` (at least ``minimum``)."""
     return _count(budget_s, _warm_up(frame, budget_s, before), minimum, maximum, None)
