@@ -17,5 +17,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Detector", "BatchDetector", "block_match", "backends", "unavailable", "variants",
-    "Params", "Result", "Obstacle", "BackendUnavailableError", "__version__",
+    "Params", "Result", "Obstacle", "BackendUnavailableError", "steer", "Steering", "Decision",
+    "__version__",
 ]
