@@ -9,6 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 import bbme
@@ -46,3 +48,17 @@ def shared_data() -> Path:
 
 def required_backends() -> list[str]:
     return [n.strip() for n in os.environ.get("BBME_REQUIRE_BACKENDS", "").split(",") if n.strip()]
+
+
+def read_video(path) -> list[np.ndarray]:
+    """Every frame of a written video, read back with OpenCV."""
+    capture = cv2.VideoCapture(str(path))
+    assert capture.isOpened(), f"{path} is not a readable video"
+    frames = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    capture.release()
+    return frames

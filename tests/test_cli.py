@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 import bbme
+from conftest import read_video
 from bbme.commands.detect import Progress, Stats
 from bbme.render import panel_shape
 from bbme.synthetic import SyntheticClip
@@ -31,19 +32,6 @@ DECISIONS = {"straight", "left", "right", "stop"}
 def bbme_command(*args, cwd=None, timeout=180) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "bbme", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, timeout=timeout)
-
-
-def read_video(path) -> list[np.ndarray]:
-    capture = cv2.VideoCapture(str(path))
-    assert capture.isOpened(), f"{path} is not a readable video"
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
-    capture.release()
-    return frames
 
 
 def read_jsonl(path) -> list[dict]:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import bbme
+from conftest import read_video
 from bbme import video
 from bbme.params import Params
 from bbme.render import annotate, panel_shape, panels
@@ -33,19 +34,6 @@ def write_video(path, frames, fps=10.0):
     return path
 
 
-def read_all(path):
-    capture = cv2.VideoCapture(str(path))
-    assert capture.isOpened(), f"{path} does not open"
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
-    capture.release()
-    return frames
-
-
 # -- sources -----------------------------------------------------------------
 
 
@@ -67,7 +55,7 @@ def test_avi_writer_uses_mjpg(tmp_path, clip):
     capture = cv2.VideoCapture(str(path))
     fourcc = int(capture.get(cv2.CAP_PROP_FOURCC))
     assert fourcc.to_bytes(4, "little") == b"MJPG"
-    assert len(read_all(path)) == 12
+    assert len(read_video(path)) == 12
 
 
 def test_truncated_avi_yields_what_it_can_then_raises(tmp_path, clip):
@@ -280,7 +268,7 @@ def test_writer_checks_frames(tmp_path, clip):
             writer.write(clip[1][:64])
         with pytest.raises(TypeError, match="frame"):
             writer.write(clip[1].astype(np.float32))
-    assert len(read_all(tmp_path / "a.mp4")) == 1
+    assert len(read_video(tmp_path / "a.mp4")) == 1
     with pytest.raises(ValueError, match="fps"):
         VideoFileWriter(tmp_path / "b.mp4", 0)
 
