@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 
 import bbme
-from conftest import read_video
 from bbme.commands.detect import Progress, Stats
 from bbme.render import panel_shape
 from bbme.synthetic import SyntheticClip
 from bbme.video import VideoFileWriter
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import SHARED_DATA, read_video
+
 DECISIONS = {"straight", "left", "right", "stop"}
 
 

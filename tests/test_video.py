@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import bbme
-from conftest import read_video
 from bbme import video
 from bbme.params import Params
 from bbme.render import annotate, panel_shape, panels
@@ -19,7 +18,7 @@ from bbme.video import (CameraSource, ImageFolderSource, ImagePatternSource, Inp
                         JsonLinesWriter, OutputError, PngFolderWriter, TruncatedInputError, VideoFileSource,
                         VideoFileWriter, check_output_path, open_source, open_writer)
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import SHARED_DATA, read_video
 
 
 @pytest.fixture(scope="module")
