@@ -37,3 +37,25 @@ bool offset_fits(int x0, int d) { return x0 + d >= 0 && x0 + d + BLOCK_SIZE <= P
 
 /* |a - b| of two pixels. Plain operators rather than abs_diff(), which PoCL calls out of line. */
 uint pixel_difference(uint a, uint b) { return a > b ? a - b : b - a; }
+
+/* Unaligned vector loads and stores. PoCL calls its vloadN()/vstoreN() out of line (a call and
+ * a vzeroupper each); dereferencing a 1-byte-aligned vector type is a single unaligned vector
+ * instruction. Devices for which the host does not define UNALIGNED_VECTOR_LOADS keep the
+ * built-ins. LOADn(k, p) reads the k-th n-byte vector from p, STOREn(v, p) writes v at p. */
+#ifdef UNALIGNED_VECTOR_LOADS
+typedef uchar4 __attribute__((aligned(1))) unaligned_uchar4;
+typedef uchar8 __attribute__((aligned(1))) unaligned_uchar8;
+typedef uchar16 __attribute__((aligned(1))) unaligned_uchar16;
+typedef ushort __attribute__((aligned(1))) unaligned_ushort;
+#define LOAD8(k, p) (((__global const unaligned_uchar8 *)(p))[k])
+#define LOAD16(k, p) (((__global const unaligned_uchar16 *)(p))[k])
+#define STORE2(v, p) (*(__global unaligned_ushort *)(p) = as_ushort(v))
+#define STORE4(v, p) (*(__global unaligned_uchar4 *)(p) = (v))
+#define STORE8(v, p) (*(__global unaligned_uchar8 *)(p) = (v))
+#else
+#define LOAD8(k, p) vload8(k, p)
+#define LOAD16(k, p) vload16(k, p)
+#define STORE2(v, p) vstore2(v, 0, p)
+#define STORE4(v, p) vstore4(v, 0, p)
+#define STORE8(v, p) vstore8(v, 0, p)
+#endif

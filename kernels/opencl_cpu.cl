@@ -23,16 +23,6 @@
 #define WIDE_SUMS 1
 #endif
 
-/* An unaligned 16-byte load. PoCL calls its vload16() out of line (a call and a vzeroupper per
- * load); dereferencing a 1-byte-aligned vector type is a single unaligned vector load. Devices
- * for which the host does not define UNALIGNED_VECTOR_LOADS keep vload16(). */
-#ifdef UNALIGNED_VECTOR_LOADS
-typedef uchar16 __attribute__((aligned(1))) unaligned_uchar16;
-#define LOAD16(k, p) (((__global const unaligned_uchar16 *)(p))[k])
-#else
-#define LOAD16(k, p) vload16(k, p)
-#endif
-
 /* |a - b| per lane as max - min with plain operators: PoCL calls its abs_diff() out of line,
  * while this compiles to three byte instructions. */
 uchar16 abs_difference(uchar16 a, uchar16 b) { return (a > b ? a : b) - (a > b ? b : a); }

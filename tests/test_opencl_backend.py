@@ -245,6 +245,51 @@ def noise_then_shift(rng, shape, shift, count=3):
     return frames
 
 
+def processed_frames(stream):
+    """The current processed frames as (batch, rows the search reads, proc_width) uint8."""
+    g = stream.geometry
+    buffer = stream.processed[stream._slot]
+    host = np.empty(buffer.size, np.uint8)
+    cl.enqueue_copy(stream.queue, host, buffer)
+    rows = host.reshape(stream.batch, g.proc_height, stream.pitch)
+    return rows[:, :g.grid_height * g.block_size, stream.pad:stream.pad + g.proc_width]
+
+
+def rounding_ties():
+    """Every BGR pixel whose weighted sum is exactly half way between two grey levels, (n, 3) uint8."""
+    weight_b, weight_g, weight_r = reference.GREY_WEIGHTS
+    modulus = 1 << reference.GREY_SHIFT
+    blue, green = (a.ravel() for a in np.meshgrid(np.arange(256), np.arange(256), indexing="ij"))
+    # weight_r is odd, hence invertible modulo 2**GREY_SHIFT: solve for red.
+    red = (modulus // 2 - weight_b * blue - weight_g * green) * pow(weight_r, -1, modulus) % modulus
+    keep = red < 256
+    return np.stack([blue[keep], green[keep], red[keep]], axis=1).astype(np.uint8)
+
+
+@pytest.mark.parametrize("scale", [1, 2, 3, 4, 8])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_preprocess_paths(scale, channels):
+    # Widths cropped by the scale and with processed rows that end in a partial vector group,
+    # so both the vector and the per-pixel paths of the CPU kernel run; two streams.
+    rng = np.random.default_rng(scale * 10 + channels)
+    proc_width = 4 * (8 // scale if 8 % scale == 0 else 1) + 3
+    shape = (scale * 13 + scale - 1, scale * proc_width + scale - 1) + ((3,) if channels == 3 else ())
+    geometry = Params(block_size=4, search_range=3, scale=scale).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="cpu", batch=2)
+    frames = rng.integers(0, 256, (2,) + shape, dtype=np.uint8)
+    frames[0, :scale, :scale] = 255  # the brightest box rounds to 255
+    if channels == 3:
+        ties = rounding_ties()  # every pixel of stream 1 on the grey formula's rounding boundary
+        frames[1] = ties[rng.integers(0, len(ties), shape[:2])]
+    stream.upload(frames)
+    stream.preprocess()
+    stream.synchronize()
+    got = processed_frames(stream)
+    for b in range(2):
+        np.testing.assert_array_equal(got[b], reference.preprocess(frames[b], scale)[:got.shape[1]])
+    stream.close()
+
+
 @pytest.mark.parametrize("block_size, search_range, width", [
     (16, 32, 200),   # the 16-bit path, one pass of 5 candidate vectors
     (8, 150, 400),   # 19 candidate vectors: 3 passes

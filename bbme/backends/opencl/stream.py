@@ -116,9 +116,6 @@ class OpenCLStream(Stream):
     #: File in :mod:`bbme.kernels` holding the match kernel, and the kernel's name.
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
-    #: On CPU devices: (output pixels per preprocess work-item, work-items per work-group).
-    CPU_PREPROCESS: ClassVar[tuple[int, int]] = (256, 2)
-
     def __init__(self, backend, geometry, batch=1):
         batch = check_int("batch", batch, minimum=1)
         super().__init__(backend, geometry, batch)
@@ -205,9 +202,9 @@ class OpenCLStream(Stream):
         threshold_group = 1
         while threshold_group * 2 <= min(64, device.max_work_group_size):
             threshold_group *= 2
-        pre_pixels, pre_width = (1, 64) if self.is_gpu else self.CPU_PREPROCESS
-        defines = dict(self.geometry_defines(), PRE_PIXELS=pre_pixels, TILE_X=tile[0], TILE_Y=tile[1],
-                       THRESHOLD_GROUP=threshold_group)
+        defines = dict(self.geometry_defines(), TILE_X=tile[0], TILE_Y=tile[1], THRESHOLD_GROUP=threshold_group)
+        if not self.is_gpu:
+            defines["UNALIGNED_VECTOR_LOADS"] = 1
         program = build_program(self.context, PIPELINE_SOURCE, defines)
 
         def launch(name, args, global_size, local_size):
@@ -215,19 +212,24 @@ class OpenCLStream(Stream):
             kernel.set_args(*args)
             return Launch(kernel, global_size, local_size)
 
-        pre_global = (-(-g.proc_width // pre_pixels), g.grid_height * g.block_size, self.batch)
-        pre_local = fit_local_size(device, (min(pre_global[0], pre_width), 1, 1))
-        self._preprocess = [
-            launch("preprocess", (self.frames_buffer, self.processed[slot]), pre_global, pre_local)
-            for slot in (0, 1)
-        ]
+        rows = g.grid_height * g.block_size  # the rows the search reads
+        if self.is_gpu:
+            pre = ("preprocess", (g.proc_width, rows, self.batch), fit_local_size(device, (min(g.proc_width, 64), 1, 1)))
+        else:
+            # One row per work-group: PoCL runs whole work-groups on its threads, so rows spread over the cores.
+            pre = ("preprocess_rows", (rows, self.batch), (1, 1))
+        self._preprocess = [launch(pre[0], (self.frames_buffer, self.processed[slot]), pre[1], pre[2]) for slot in (0, 1)]
         grid_global = (g.grid_width, g.grid_height, self.batch)
-        self._reduce = [
-            launch("reduce_clear", (self.small,), (max(g.bins, g.grid_width), self.batch), None),
-            launch("reduce_histogram", (self.motion, self.motion_image, self.small), grid_global, tile),
-            launch("reduce_threshold", (self.small,), (threshold_group, self.batch), (threshold_group, 1)),
-            launch("reduce_mask", (self.motion, self.mask, self.small), grid_global, tile),
-        ]
+        if self.is_gpu:
+            self._reduce = [
+                launch("reduce_clear", (self.small,), (max(g.bins, g.grid_width), self.batch), None),
+                launch("reduce_histogram", (self.motion, self.motion_image, self.small), grid_global, tile),
+                launch("reduce_threshold", (self.small,), (threshold_group, self.batch), (threshold_group, 1)),
+                launch("reduce_mask", (self.motion, self.mask, self.small), grid_global, tile),
+            ]
+        else:
+            self._reduce = [launch("reduce_stream", (self.motion, self.motion_image, self.mask, self.small),
+                                   (self.batch,), (1,))]
 
     def _build_match(self) -> None:
         program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
