@@ -12,6 +12,10 @@
  *   CHUNK   candidate vectors summed per pass over the block (kept in registers)
  *   CHUNKS  passes; CHUNK * CHUNKS * 16 >= CANDIDATES
  *   BLOCKS_PER_ITEM  horizontally adjacent blocks one work-item searches
+ *   ROW_CANDIDATES  candidates after the 16 * CHUNK * CHUNKS of the vectors, searched one at a
+ *           time with the block's rows as vectors (BLOCK_SIZE 8 or 16 only): S vector steps per
+ *           candidate instead of S * S per 16, for the few that would leave a vector mostly
+ *           empty (the last of the 2R + 1 = 16 k + 1 candidates of R = 8 k)
  * NDRange: (ceil(GRID_W / BLOCKS_PER_ITEM) rounded up, GRID_H, batch).
  */
 
@@ -26,6 +30,41 @@
 /* |a - b| per lane as max - min with plain operators: PoCL calls its abs_diff() out of line,
  * while this compiles to three byte instructions. */
 uchar16 abs_difference(uchar16 a, uchar16 b) { return (a > b ? a : b) - (a > b ? b : a); }
+
+#if ROW_CANDIDATES
+#if BLOCK_SIZE == 8
+typedef uchar8 block_row;
+typedef ushort8 block_row_sums;
+#define LOAD_ROW(p) LOAD8(0, p)
+#define CONVERT_ROW_SUMS convert_ushort8
+/* The total of the lanes; each lane holds at most 8 * 255, so the sums fit 16 bits. */
+uint row_total(ushort8 sums)
+{
+    const ushort4 four = sums.lo + sums.hi;
+    const ushort2 two = four.lo + four.hi;
+    return (uint)two.x + two.y;
+}
+#elif BLOCK_SIZE == 16
+typedef uchar16 block_row;
+typedef ushort16 block_row_sums;
+#define LOAD_ROW(p) LOAD16(0, p)
+#define CONVERT_ROW_SUMS convert_ushort16
+/* The total of the lanes; each lane holds at most 16 * 255, so the partial sums fit 16 bits. */
+uint row_total(ushort16 sums)
+{
+    const ushort8 eight = sums.lo + sums.hi;
+    const ushort4 four = eight.lo + eight.hi;
+    const ushort2 two = four.lo + four.hi;
+    return (uint)two.x + two.y;
+}
+#else
+#error "ROW_CANDIDATES needs BLOCK_SIZE 8 or 16"
+#endif
+#define ROW_FIRST (16 * CHUNK * CHUNKS)
+#if ROW_FIRST + ROW_CANDIDATES != CANDIDATES
+#error "the vectors and ROW_CANDIDATES must cover the candidates exactly"
+#endif
+#endif
 
 /* Lane by lane, keep candidate j = first_j + lane (its SAD in sad) where it fits in the frame and
  * beats the best so far in (SAD, rank) order. */
@@ -106,8 +145,26 @@ __kernel void match_cpu(__global const uchar *restrict prev, __global const ucha
         const int2 w2 = (sad4.hi < sad4.lo) | ((sad4.hi == sad4.lo) & (rank4.hi < rank4.lo));
         const uint2 sad2 = w2 ? sad4.hi : sad4.lo, rank2 = w2 ? rank4.hi : rank4.lo;
         const bool w1 = sad2.y < sad2.x || (sad2.y == sad2.x && rank2.y < rank2.x);
+        uint sad = w1 ? sad2.y : sad2.x, rank = w1 ? rank2.y : rank2.x;
+#if ROW_CANDIDATES
+        for (int j = ROW_FIRST; j < CANDIDATES; ++j) {
+            if (j < first_fit || j > last_fit)
+                continue;
+            block_row_sums sums = (block_row_sums)(0);
+#pragma unroll
+            for (int r = 0; r < BLOCK_SIZE; ++r) {
+                const block_row a = LOAD_ROW(block + r * PITCH), c = LOAD_ROW(window + r * PITCH + j);
+                sums += CONVERT_ROW_SUMS((a > c ? a : c) - (a > c ? c : a));
+            }
+            const uint candidate_sad = row_total(sums), candidate_rank = (uint)motion_rank(SEARCH_EXTENT - j);
+            if (candidate_sad < sad || (candidate_sad == sad && candidate_rank < rank)) {
+                sad = candidate_sad;
+                rank = candidate_rank;
+            }
+        }
+#endif
         const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
-        motion[at] = motion_of_rank((int)(w1 ? rank2.y : rank2.x));
-        cost[at] = (int)(w1 ? sad2.y : sad2.x);
+        motion[at] = motion_of_rank((int)rank);
+        cost[at] = (int)sad;
     }
 }

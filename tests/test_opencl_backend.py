@@ -305,6 +305,30 @@ def test_cpu_variant_paths(block_size, search_range, width):
     assert_exact(stream, noise_then_shift(rng, shape, 3), geometry)
 
 
+@pytest.mark.parametrize("block_size, search_range, layout", [
+    (8, 16, (2, 1, 1)),     # the paper setting: 33 candidates, the last one by rows
+    (8, 19, (2, 1, 7)),     # 39: seven by rows
+    (16, 7, (1, 0, 15)),    # 15: no vector at all
+    (16, 32, (4, 1, 1)),    # 65: the HD settings
+    (16, 100, (6, 2, 9)),   # 201: two passes of six vectors, then nine by rows
+])
+def test_cpu_variant_searches_the_last_candidates_by_rows(block_size, search_range, layout):
+    stream_shape = (block_size * 2, 16 * block_size + 5)
+    geometry = Params(block_size=block_size, search_range=search_range, scale=1).geometry(stream_shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="cpu")
+    assert stream._layout() == layout
+    rng = np.random.default_rng(block_size + search_range)
+    base = rng.integers(0, 256, stream_shape, dtype=np.uint8)
+    extent = stream.search_extent
+    # A shift onto the last candidate (motion -extent), then back by the full range and a
+    # texture of period 16 (ties between candidates 16 apart), then noise.
+    periodic = np.tile(rng.integers(0, 256, (stream_shape[0], 16), dtype=np.uint8), (1, stream_shape[1] // 16 + 1))
+    frames = [base, np.roll(base, -extent, axis=1), base, periodic[:, :stream_shape[1]],
+              periodic[:, 3:stream_shape[1] + 3], rng.integers(0, 256, stream_shape, dtype=np.uint8)]
+    assert_exact(stream, frames, geometry)
+    stream.close()
+
+
 @pytest.mark.parametrize("budget", [None, 100, 40])
 def test_tiled_variant_stages_rows_in_chunks_when_local_memory_is_short(monkeypatch, budget):
     monkeypatch.setattr(TiledStream, "LOCAL_MEMORY_BUDGET", budget)

@@ -17,8 +17,11 @@ class CpuStream(OpenCLStream):
     subtracts it from 16 consecutive previous-frame pixels, one per candidate,
     so the per-candidate SADs build up in vector lanes with no horizontal sums.
     Blocks up to 16 x 16 accumulate in 16-bit lanes (twice the lanes per
-    register), larger ones in 32-bit lanes. The previous frame is padded so
-    that every vector load stays inside its buffer.
+    register), larger ones in 32-bit lanes. For blocks of 8 or 16, the few
+    candidates that would leave the last vector mostly empty are searched
+    one at a time with the block's rows as vectors instead (see
+    :meth:`_layout`). The previous frame is padded so that every vector load
+    stays inside its buffer.
     """
 
     MATCH_SOURCE = "opencl_cpu.cl"
@@ -26,20 +29,36 @@ class CpuStream(OpenCLStream):
     BLOCKS_PER_ITEM = 1
     LOCAL_WIDTH = 8
 
-    def _vectors(self) -> tuple[int, int]:
-        """(CHUNK, CHUNKS): candidate vectors per pass and passes."""
-        vectors = -(-(2 * self.search_extent + 1) // 16)
+    def _layout(self) -> tuple[int, int, int]:
+        """(CHUNK, CHUNKS, ROW_CANDIDATES): candidate vectors per pass, passes, and the candidates
+        after the vectors that are searched one at a time with rows as vectors.
+
+        A candidate vector costs S * S vector steps, a candidate searched with the block's rows
+        as vectors S of them; so where S is 8 or 16 the last ``(2R + 1) % 16 < S`` candidates
+        go row by row instead of taking a mostly empty vector.
+        """
+        g = self.geometry
+        candidates = 2 * self.search_extent + 1
+        left_over = candidates % 16
+        by_rows = g.block_size in (8, 16) and 0 < left_over < g.block_size
+        vectors = candidates // 16 if by_rows else -(-candidates // 16)
+        if vectors == 0:
+            return 1, 0, candidates
         chunks = -(-vectors // MAX_CHUNK)
-        return -(-vectors // chunks), chunks
+        chunk = -(-vectors // chunks)
+        return chunk, chunks, max(0, candidates - 16 * chunk * chunks)
 
     def frame_padding(self):
-        chunk, chunks = self._vectors()
-        # Loads reach from x0 - E to x0 - E + 16 * chunk * chunks - 1 + (S - 1).
-        return round_up(self.search_extent, 16), 16 * chunk * chunks - self.search_extent
+        chunk, chunks, rows = self._layout()
+        extent = self.search_extent
+        # Vector loads reach from x0 - E to x0 - E + 16 * chunk * chunks - 1 + (S - 1); the rows of
+        # the last candidate searched by rows to x0 + E + S - 1, with x0 + S <= PROC_W.
+        right = max(16 * chunk * chunks - extent, extent if rows else 0, 0)
+        return round_up(extent, 16), right
 
     def match_defines(self):
-        chunk, chunks = self._vectors()
-        defines = {"CHUNK": chunk, "CHUNKS": chunks, "BLOCKS_PER_ITEM": self.BLOCKS_PER_ITEM}
+        chunk, chunks, rows = self._layout()
+        defines = {"CHUNK": chunk, "CHUNKS": chunks, "ROW_CANDIDATES": rows, "BLOCKS_PER_ITEM": self.BLOCKS_PER_ITEM}
         if not self.is_gpu:
             defines["UNALIGNED_VECTOR_LOADS"] = 1
         return defines
