@@ -104,6 +104,7 @@ class WarpBackend(Backend):
         "split": "bbme.backends.warp.split:SplitStream",
         "pruned": "bbme.backends.warp.pruned:PrunedStream",
         "tiled": "bbme.backends.warp.tiled:TiledStream",
+        "candidates": "bbme.backends.warp.candidates:CandidatesStream",
         "naive": "bbme.backends.warp.naive:NaiveStream",
     }
     #: Variants only one kind of device runs (``split`` parallelises host-side launches).

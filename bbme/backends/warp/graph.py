@@ -9,21 +9,41 @@ into a fixed "previous" buffer every frame, two graphs are captured, one per
 assignment of the buffers (which is current, which previous), and each frame
 replays the one of its parity. That costs one more graph at open and no copy
 per frame.
+
+The search it captures is another variant's, named per kind of device by
+:attr:`GraphStream.SEARCH`: opening a ``GraphStream`` gives an instance of
+``GraphStream[<variant>]``, a class deriving from both ``GraphStream`` and that
+variant's stream class, so the graph holds exactly that variant's launches.
 """
 
 from __future__ import annotations
 
-from .tiled import TiledStream
+from functools import lru_cache
+
+from ..base import load_object
+from .stream import WarpStream
 
 
-class GraphStream(TiledStream):
-    """:class:`TiledStream` whose per-frame launches replay from two captured graphs.
+class GraphStream(WarpStream):
+    """Another variant's per-frame launches, replayed from two captured graphs.
 
     ``preprocess`` of a frame that has a previous frame replays the whole
     frame's graph; ``match`` and ``reduce`` then find their work already
     queued. The first frame of a stream (nothing to match) only runs the
     preprocess kernels, directly.
     """
+
+    #: The variant whose launches are captured, per kind of device: the fastest
+    #: search there. On a GPU the ``candidates`` search, which spreads a frame over
+    #: enough threads to fill the device; on the CPU, which runs one lane per
+    #: thread block, the ``tiled`` search. A variant named here must enqueue all
+    #: its work from its ``_*_kernels`` methods on the calling thread.
+    SEARCH = {"gpu": "candidates", "cpu": "tiled"}
+
+    def __new__(cls, backend, geometry, batch=1):
+        if cls is GraphStream:
+            cls = graph_over(cls.SEARCH[backend.kind])
+        return super().__new__(cls)
 
     def __init__(self, backend, geometry, batch=1):
         super().__init__(backend, geometry, batch)
@@ -73,3 +93,17 @@ class GraphStream(TiledStream):
     def _release(self) -> None:
         self._graphs = []
         super()._release()
+
+
+@lru_cache(maxsize=None)
+def graph_over(variant: str) -> type:
+    """The class ``GraphStream[variant]``: :class:`GraphStream` capturing the launches of ``variant``."""
+    from . import WarpBackend
+
+    if variant not in WarpBackend.VARIANTS or variant == "graph":
+        raise ValueError(f"the search a graph captures must be a Warp variant other than 'graph', got {variant!r}")
+    search = load_object(WarpBackend.VARIANTS[variant])
+    return type(f"GraphStream[{variant}]", (GraphStream, search), {
+        "__module__": __name__,
+        "__doc__": f"{GraphStream.__doc__.splitlines()[0]} The launches are those of {search.__name__}.",
+    })
