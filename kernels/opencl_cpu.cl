@@ -16,7 +16,7 @@
  *           time with the block's rows as vectors (BLOCK_SIZE 8 or 16 only): S vector steps per
  *           candidate instead of S * S per 16, for the few that would leave a vector mostly
  *           empty (the last of the 2R + 1 = 16 k + 1 candidates of R = 8 k)
- * NDRange: (ceil(GRID_W / BLOCKS_PER_ITEM) rounded up, GRID_H, batch).
+ * NDRange of match_cpu: (ceil(GRID_W / BLOCKS_PER_ITEM) rounded up, GRID_H, batch).
  */
 
 /* Vectors are at most 256 bits wide: with AVX2, PoCL passes wider ones to its built-ins badly. */
@@ -79,14 +79,14 @@ void keep_better(uint8 sad, int first_j, int first_fit, int last_fit, uint8 *bes
     *best_rank = wins ? rank : *best_rank;
 }
 
-__kernel void match_cpu(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                        __global int *restrict motion, __global int *restrict cost)
+/* Search blocks bx_first .. bx_end - 1 of block row by of stream b. */
+void search_blocks(__global const uchar *restrict prev, __global const uchar *restrict cur,
+                   __global int *restrict motion, __global int *restrict cost, int bx_first, int bx_end,
+                   int by, int b)
 {
-    const int by = get_global_id(1), b = get_global_id(2);
-    const int bx_first = get_global_id(0) * BLOCKS_PER_ITEM;
     const size_t row0 = b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
 
-    for (int bx = bx_first; bx < bx_first + BLOCKS_PER_ITEM && bx < GRID_W; ++bx) {
+    for (int bx = bx_first; bx < bx_end; ++bx) {
         const int x0 = bx * BLOCK_SIZE;
         __global const uchar *block = cur + row0 + x0;
         __global const uchar *window = prev + row0 + x0 - SEARCH_EXTENT;
@@ -167,4 +167,28 @@ __kernel void match_cpu(__global const uchar *restrict prev, __global const ucha
         motion[at] = motion_of_rank((int)rank);
         cost[at] = (int)sad;
     }
+}
+
+__kernel void match_cpu(__global const uchar *restrict prev, __global const uchar *restrict cur,
+                        __global int *restrict motion, __global int *restrict cost)
+{
+    const int bx_first = get_global_id(0) * BLOCKS_PER_ITEM;
+    search_blocks(prev, cur, motion, cost, bx_first, min(bx_first + BLOCKS_PER_ITEM, GRID_W), get_global_id(1),
+                  get_global_id(2));
+}
+
+/* Steps 1-4 in one launch (CPU devices): each work-item greys and downscales the BLOCK_SIZE
+ * rows of its block row into cur, then searches the row's blocks. Every pixel of cur it reads
+ * it wrote itself, so work-items need no synchronisation; one launch instead of two saves a
+ * wake-up of the device's threads, and the rows are still in cache when they are searched.
+ * NDRange: (GRID_H, batch). */
+__kernel void frame_cpu(__global const uchar *restrict frames, __global const uchar *restrict prev,
+                        __global uchar *restrict cur, __global int *restrict motion, __global int *restrict cost)
+{
+    const int by = get_global_id(0), b = get_global_id(1);
+    if (by >= GRID_H)
+        return;
+    for (int r = 0; r < BLOCK_SIZE; ++r)
+        preprocess_row(frames, cur, by * BLOCK_SIZE + r, b);
+    search_blocks(prev, cur, motion, cost, 0, GRID_W, by, b);
 }

@@ -15,6 +15,7 @@ import pytest
 import bbme
 from bbme import reference
 from bbme.backends import BackendUnavailableError, get_backend
+from bbme.backends.base import Stream
 from bbme.backends.opencl import INSTALL_HINT, OpenCLBackend
 from bbme.params import Params
 from bbme.synthetic import SyntheticClip
@@ -327,6 +328,36 @@ def test_cpu_variant_searches_the_last_candidates_by_rows(block_size, search_ran
               periodic[:, 3:stream_shape[1] + 3], rng.integers(0, 256, stream_shape, dtype=np.uint8)]
     assert_exact(stream, frames, geometry)
     stream.close()
+
+
+@pytest.mark.parametrize("shape, scale, block_size, search_range", [
+    ((48, 100, 3), 2, 8, 16),   # BGR, partial vector groups at the end of the processed rows
+    ((37, 61), 1, 4, 9),        # grey, rows and columns beyond the block grid
+    ((72, 96, 3), 3, 8, 5),     # a scale the vector path does not take
+])
+def test_cpu_variant_whole_frame_launch_equals_the_steps(shape, scale, block_size, search_range):
+    # On CPU devices run() does steps 1-4 in one launch; the steps one by one launch the
+    # separate kernels. Both must give the same results, maps included, for every stream.
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=block_size, search_range=search_range, scale=scale).geometry(shape)
+    fused = backend.open_stream(geometry, variant="cpu", batch=2)
+    steps = backend.open_stream(geometry, variant="cpu", batch=2)
+    assert bool(fused._whole_frame) == (backend.kind == "cpu")
+    rng = np.random.default_rng(scale)
+    clips = [noise_then_shift(rng, shape, s, count=4) for s in (3, -5)]
+    for frames in zip(*clips):
+        batch = np.stack(frames)
+        got, expected = fused.run(batch, maps=True), Stream.run(steps, batch, maps=True)
+        if expected is None:
+            assert got is None
+            continue
+        for g, e in zip(got, expected):
+            for field in ("histogram", "projection", "column_top", "column_bottom", "motion", "cost", "mask",
+                          "motion_image"):
+                np.testing.assert_array_equal(getattr(g, field), getattr(e, field))
+            assert g.threshold == e.threshold
+    fused.close()
+    steps.close()
 
 
 @pytest.mark.parametrize("budget", [None, 100, 40])

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from .stream import OpenCLStream, fit_local_size, round_up
+import pyopencl as cl
+
+from .stream import Launch, OpenCLStream, build_program, fit_local_size, round_up
 
 #: Candidate vectors (of 16) kept in registers per pass over a block: 8 x 256-bit sums fit the
 #: 16 AVX2 registers with room for the loads.
@@ -22,6 +24,11 @@ class CpuStream(OpenCLStream):
     one at a time with the block's rows as vectors instead (see
     :meth:`_layout`). The previous frame is padded so that every vector load
     stays inside its buffer.
+
+    On CPU devices :meth:`run` does steps 1-4 of a frame in one launch
+    (``frame_cpu``: each work-item preprocesses the rows of its block row,
+    then searches them), which saves a wake-up of the device's threads per
+    frame; the steps called one by one launch the separate kernels.
     """
 
     MATCH_SOURCE = "opencl_cpu.cl"
@@ -69,3 +76,33 @@ class CpuStream(OpenCLStream):
 
     def match_local_size(self):
         return fit_local_size(self.device, (self.LOCAL_WIDTH, 1, 1))
+
+    def _build_match(self):
+        super()._build_match()
+        self._whole_frame = []
+        if self.is_gpu:
+            return  # one work-item per block row leaves a GPU idle: the steps run separately there
+        program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
+        for current in (0, 1):
+            kernel = cl.Kernel(program, "frame_cpu")
+            kernel.set_args(self.frames_buffer, self.processed[1 - current], self.processed[current], self.motion,
+                            self.cost)
+            self._whole_frame.append(Launch(kernel, (self.geometry.grid_height, self.batch), (1, 1)))
+
+    def launches(self):
+        return super().launches() + self._whole_frame
+
+    def run(self, frames, *, maps=True):
+        """As :meth:`Stream.run`, with steps 1-4 of a primed frame in one launch on CPU devices."""
+        if not self._whole_frame or not self.primed:
+            return super().run(frames, maps=maps)
+        self.upload(frames)
+        self._whole_frame[self._slot].enqueue(self.queue)
+        self.reduce()
+        outputs = self.download(maps)
+        self.advance()
+        return outputs
+
+    def close(self):
+        self._whole_frame = []  # the kernels hold the buffers
+        super().close()

@@ -46,3 +46,7 @@ class PrunedStream(OpenCLStream):
     def preprocess(self):
         super().preprocess()
         self._strip_sums[self._slot].enqueue(self.queue)
+
+    def close(self):
+        self._strip_sums = []  # the kernels hold the buffers
+        super().close()
