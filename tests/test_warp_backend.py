@@ -3,7 +3,9 @@
 Exactness of every variant against the reference is the conformance suite's
 job (tests/test_conformance.py); the exactness checks here cover what only
 the Warp streams do: uneven row bands of ``split``, the graph variant's
-parity across ``reset``, the tiled variant's fallback.
+parity across ``reset`` and the search it captures, the tiled and candidates
+variants' fallbacks, and the candidates search with the lanes a GPU runs
+(Warp's cooperative CPU blocks run them here) and its packed keys.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import pytest
 import bbme
 from bbme import reference
 from bbme.backends import BackendUnavailableError, get_backend
+from bbme.backends.base import load_object
 from bbme.params import Params
 from bbme.synthetic import SyntheticClip
 
@@ -115,7 +118,7 @@ def fake_backend(kind):
 def test_variant_lists_per_device_kind():
     cpu, gpu = fake_backend("cpu"), fake_backend("gpu")
     assert "split" in cpu.variants() and "split" not in gpu.variants()
-    for variant in ("naive", "tiled", "pruned", "graph"):
+    for variant in ("naive", "tiled", "candidates", "pruned", "graph"):
         assert variant in cpu.variants() and variant in gpu.variants()
     assert cpu.default_variant == "split" and gpu.default_variant == "graph"
     assert set(cpu.variants()) | set(gpu.variants()) == set(WarpBackend.VARIANTS)
@@ -144,7 +147,7 @@ def geometry(shape, **params):
 
 
 @needs_cpu
-@pytest.mark.parametrize("variant", ["naive", "tiled", "pruned", "split", "graph"])
+@pytest.mark.parametrize("variant", ["naive", "tiled", "candidates", "pruned", "split", "graph"])
 def test_no_allocation_or_compilation_per_frame(variant, monkeypatch):
     import warp._src.context as context
 
@@ -243,10 +246,15 @@ def test_split_uneven_bands(monkeypatch):
 
 
 @needs_cpu
-def test_graph_parity_survives_reset():
+@pytest.mark.parametrize("search", ["tiled", "candidates"])
+def test_graph_parity_survives_reset(search, monkeypatch):
+    from bbme.backends.warp.graph import GraphStream
+
+    monkeypatch.setitem(GraphStream.SEARCH, "cpu", search)
     rng = np.random.default_rng(5)
     g = geometry((40, 72, 3), block_size=4, search_range=6, scale=2)
     stream = get_backend(CPU).open_stream(g, variant="graph")
+    assert isinstance(stream, load_object(WarpBackend.VARIANTS[search]))
     frames = [rng.integers(0, 256, (1, 40, 72, 3), dtype=np.uint8) for _ in range(4)]
     assert_matches_reference(run_pairs(stream, frames[:2]), frames[:2], g)
     # After a reset the first frame lands in the other buffer: the other graph replays next.
@@ -320,3 +328,254 @@ def test_native_no_driver_notice_is_held_back_and_other_lines_pass(capfd):
     err = capfd.readouterr().err
     assert "Could not find" not in err
     assert "another native message" in err
+
+
+# -- the candidates search and the search graph captures --------------------------------------
+
+needs_cpu_blocks = pytest.mark.skipif(not hasattr(wp.config, "enable_cpu_blocks"),
+                                      reason="this Warp has no cooperative CPU blocks")
+
+
+@pytest.fixture
+def gpu_lanes(monkeypatch):
+    """Run tile kernels on warp:cpu with the lanes per thread block a GPU launch has."""
+    monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
+
+
+def test_graph_captures_the_candidates_search_on_a_gpu():
+    from bbme.backends.warp.candidates import CandidatesStream
+    from bbme.backends.warp.graph import GraphStream, graph_over
+    from bbme.backends.warp.tiled import TiledStream
+
+    assert set(GraphStream.SEARCH) == {"gpu", "cpu"}
+    assert GraphStream.SEARCH["gpu"] == "candidates"
+    on_gpu, on_cpu = graph_over(GraphStream.SEARCH["gpu"]), graph_over(GraphStream.SEARCH["cpu"])
+    assert issubclass(on_gpu, GraphStream) and issubclass(on_gpu, CandidatesStream)
+    assert issubclass(on_cpu, GraphStream) and issubclass(on_cpu, TiledStream)
+    # The graph's own steps come first: match and reduce do not launch again after a replay.
+    assert on_gpu.match is GraphStream.match and on_gpu.preprocess is GraphStream.preprocess
+    assert on_gpu._match_kernels is CandidatesStream._match_kernels
+    assert graph_over("candidates") is on_gpu  # one class per search
+
+
+@pytest.mark.parametrize("variant", ["graph", "fastest", None])
+def test_graph_over_rejects_what_is_not_another_variant(variant):
+    from bbme.backends.warp.graph import graph_over
+
+    with pytest.raises(ValueError, match="other than 'graph'"):
+        graph_over(variant)
+
+
+@needs_cpu
+def test_graph_opens_the_search_of_its_device_kind():
+    from bbme.backends.warp.graph import GraphStream
+
+    g = geometry((32, 48), block_size=8, search_range=4, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="graph")
+    assert isinstance(stream, GraphStream)
+    assert isinstance(stream, load_object(WarpBackend.VARIANTS[GraphStream.SEARCH["cpu"]]))
+    assert stream.variant == "graph"
+    stream.close()
+
+
+LAYOUT_CASES = {
+    # name: (S, reach, PW, grid_w, rows, multiprocessors)
+    "paper": (8, 16, 320, 40, 30, 132),
+    "1080p": (16, 32, 1920, 120, 67, 132),
+    "batch": (8, 16, 320, 40, 30 * 64, 132),
+    "range-0": (8, 0, 48, 6, 5, 1),
+    "block-1": (1, 3, 17, 17, 13, 1),
+    "wide-range": (4, 700, 1500, 375, 2, 8),
+}
+
+
+@pytest.mark.parametrize("case", list(LAYOUT_CASES))
+@pytest.mark.parametrize("cooperative", [True, False])
+def test_candidate_layout_covers_every_candidate_within_budget(case, cooperative):
+    from bbme.kernels import warp_candidates as wc
+
+    S, reach, pw, gw, rows, sms = LAYOUT_CASES[case]
+    layout = wc.candidate_layout(S, reach, pw, gw, cooperative=cooperative, rows=rows, multiprocessors=sms)
+    candidates = 2 * reach + 1
+    assert layout.per_lane * layout.lanes >= candidates > layout.per_lane * (layout.lanes - 1)
+    assert 1 <= layout.chunk <= min(gw, wc.MAX_CHUNK)
+    assert layout.strip_width == min(layout.chunk * S + 2 * reach, pw)
+    assert wc.shared_bytes(S, layout.chunk, layout.lanes, layout.per_lane, layout.strip_width,
+                           layout.key_bytes) <= wc.SHARED_BUDGET
+    assert 2 * reach < 2 ** layout.rank_bits
+    if cooperative:
+        assert layout.threads % wc.WARP_SIZE == 0 and layout.threads <= wc.MAX_THREADS
+        # A lane per task, or one block whose tasks loop over a full thread block.
+        assert layout.tasks <= layout.threads or (layout.chunk == 1 and layout.threads == wc.MAX_THREADS)
+    else:
+        assert layout.threads == 1
+
+
+def test_candidate_layout_refuses_tiles_beyond_shared_memory():
+    from bbme.kernels import warp_candidates as wc
+
+    # The current block alone (128 x 128) and its strip (128 x 400) exceed the budget.
+    assert wc.candidate_layout(128, 100, 400, 3, cooperative=True) is None
+    assert wc.candidate_layout(128, 100, 400, 3, cooperative=False) is None
+
+
+def test_key_format_switches_to_int64_exactly_when_int32_overflows():
+    from bbme.kernels.warp_candidates import key_format
+
+    for block_size in (1, 8, 16, 64, 90, 91, 128, 2048):
+        for reach in (0, 1, 2, 255, 256, 511, 512, 4096):
+            bits, wide = key_format(block_size, reach)
+            assert 2 * reach < 2 ** bits and (bits == 0 or 2 * reach >= 2 ** (bits - 1))
+            largest = (255 * block_size * block_size << bits) | (2 ** bits - 1)
+            assert wide == (largest >= 2**31 - 1), (block_size, reach)
+    # At S = 90 and ranks of 10 bits the largest key is just below the int32 maximum; at S = 91 above.
+    assert key_format(90, 300) == (10, False)
+    assert key_format(91, 300) == (10, True)
+
+
+def search_with_layout(prev, cur, block_size, search_range, layout):
+    """Motion and cost maps of the candidates kernel for ``layout`` on warp:cpu, straight from one launch."""
+    from bbme.kernels import warp_candidates
+
+    h, w = prev.shape
+    grid_h, grid_w = h // block_size, w // block_size
+    kernel = warp_candidates.match_candidates_kernel(block_size, layout)
+    wp.load_module(kernel.module, device="cpu", block_dim=layout.threads)
+    maps = wp.zeros((1, 4, grid_h, grid_w), dtype=wp.int32, device="cpu")
+    wp.launch_tiled(kernel, dim=(1, grid_h, -(-grid_w // layout.chunk)),
+                    inputs=[wp.array(prev[None], dtype=wp.uint8, device="cpu"),
+                            wp.array(cur[None], dtype=wp.uint8, device="cpu"), maps,
+                            block_size, min(search_range, w - block_size), w, grid_w],
+                    block_dim=layout.threads, device="cpu")
+    wp.synchronize_device("cpu")
+    return maps.numpy()[0, 0], maps.numpy()[0, 1]
+
+
+def assert_search_matches_reference(prev, cur, block_size, search_range, layout):
+    motion, cost = search_with_layout(prev, cur, block_size, search_range, layout)
+    want_motion, want_cost = reference.block_match(prev, cur, block_size, search_range)
+    assert np.array_equal(cost, want_cost)
+    assert np.array_equal(motion, want_motion)
+    return motion, cost
+
+
+@needs_cpu
+def test_maximal_sad_near_the_int32_key_limit():
+    from bbme.kernels import warp_candidates as wc
+
+    # Every candidate costs 255 * S * S and ties: keys reach ((255 S^2) << 10) | rank, within 2% of 2**31.
+    block_size, search_range = 90, 300
+    prev = np.zeros((90, 700), np.uint8)
+    cur = np.full((90, 700), 255, np.uint8)
+    bits, wide = wc.key_format(block_size, search_range)
+    assert not wide
+    # One lane per thread block and one block each: the strip (90 x 693) is too big for a GPU budget.
+    layout = wc.CandidateLayout(chunk=1, lanes=-(-(2 * search_range + 1) // 4), per_lane=4,
+                                strip_width=min(block_size + 2 * search_range, 700), threads=1,
+                                rank_bits=bits, wide_key=False)
+    motion, cost = assert_search_matches_reference(prev, cur, block_size, search_range, layout)
+    assert (cost == 255 * block_size * block_size).all() and not motion.any()
+
+
+@needs_cpu
+@needs_cpu_blocks
+@pytest.mark.parametrize("texture", ["random", "maximal"])
+def test_int64_keys_give_the_same_search(texture, gpu_lanes):
+    import dataclasses
+
+    from bbme.kernels import warp_candidates as wc
+
+    rng = np.random.default_rng(21)
+    block_size, search_range = 16, 32
+    if texture == "random":
+        prev = rng.integers(0, 256, (32, 160), dtype=np.uint8)
+        cur = np.roll(prev, 3, axis=1)
+        cur[:, :3] = rng.integers(0, 256, (32, 3), dtype=np.uint8)
+    else:
+        prev, cur = np.zeros((32, 160), np.uint8), np.full((32, 160), 255, np.uint8)
+    narrow = wc.candidate_layout(block_size, search_range, 160, 10, cooperative=True, rows=2)
+    assert not narrow.wide_key and narrow.threads > 1
+    wide = dataclasses.replace(narrow, wide_key=True)
+    assert_search_matches_reference(prev, cur, block_size, search_range, wide)
+    assert_search_matches_reference(prev, cur, block_size, search_range, narrow)
+
+
+@needs_cpu
+@needs_cpu_blocks
+def test_tasks_beyond_a_thread_block_loop_over_its_lanes(gpu_lanes):
+    from bbme.kernels import warp_candidates as wc
+
+    rng = np.random.default_rng(22)
+    prev = rng.integers(0, 256, (8, 240), dtype=np.uint8)
+    cur = np.roll(prev, -5, axis=1)
+    block_size, search_range = 4, 100  # 201 candidates: 51 tasks per block, over 32 lanes
+    layout = wc.candidate_layout(block_size, search_range, 240, 60, cooperative=True, max_threads=32)
+    assert layout.chunk == 1 and layout.threads == 32 and layout.tasks > layout.threads
+    motion, _ = assert_search_matches_reference(prev, cur, block_size, search_range, layout)
+    assert (motion[:, 2:-2] == -5).all()
+
+
+CANDIDATE_EDGES = {
+    "range-0": dict(shape=(40, 48), block_size=8, search_range=0, scale=1),
+    "block-1": dict(shape=(13, 17), block_size=1, search_range=3, scale=1),
+    "range-wider-than-frame": dict(shape=(26, 24), block_size=8, search_range=40, scale=1),
+    "odd-block-scale-2": dict(shape=(46, 150, 3), block_size=7, search_range=9, scale=2),
+    "gpu-chunks": dict(shape=(48, 400), block_size=16, search_range=32, scale=1),
+}
+
+
+@needs_cpu
+@needs_cpu_blocks
+@pytest.mark.parametrize("case", list(CANDIDATE_EDGES), ids=list(CANDIDATE_EDGES))
+def test_candidates_with_gpu_lanes_match_the_reference(case, gpu_lanes):
+    params = dict(CANDIDATE_EDGES[case])
+    shape = params.pop("shape")
+    g = geometry(shape, **params)
+    rng = np.random.default_rng(len(case))
+    stream = get_backend(CPU).open_stream(g, variant="candidates", batch=2)
+    assert stream._candidates_layout.threads > 1
+    base = rng.integers(0, 256, (2, *shape), dtype=np.uint8)
+    frames = [base, np.roll(base, 2, axis=2), rng.integers(0, 256, (2, *shape), dtype=np.uint8)]
+    assert_matches_reference(run_pairs(stream, frames), frames, g)
+    stream.close()
+
+
+@needs_cpu
+@needs_cpu_blocks
+def test_graph_of_the_candidates_search_with_gpu_lanes(gpu_lanes, monkeypatch):
+    from bbme.backends.warp.graph import GraphStream
+
+    # The configuration a GPU runs: the graph replays the candidates search of many lanes.
+    monkeypatch.setitem(GraphStream.SEARCH, "cpu", "candidates")
+    clip = SyntheticClip(4, height=96, width=160, seed=4)
+    frames = [f[None] for f in clip]
+    g = geometry(frames[0].shape[1:], block_size=8, search_range=8, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="graph")
+    assert stream._candidates_layout.threads > 1
+    assert_matches_reference(run_pairs(stream, frames), frames, g)
+    stream.close()
+
+
+@needs_cpu
+def test_candidates_fall_back_with_a_warning_when_tiles_do_not_fit():
+    rng = np.random.default_rng(7)
+    g = geometry((128, 400), block_size=128, search_range=100, scale=1)
+    with pytest.warns(RuntimeWarning, match="'candidates' cannot stage.*naive search kernel"):
+        stream = get_backend(CPU).open_stream(g, variant="candidates")
+    assert stream._candidates_kernel is None
+    frames = [rng.integers(0, 256, (1, 128, 400), dtype=np.uint8) for _ in range(2)]
+    assert_matches_reference(run_pairs(stream, frames), frames, g)
+    stream.close()
+
+
+@needs_cpu
+def test_candidates_kernel_is_built_once_per_layout():
+    from bbme.kernels import warp_candidates
+
+    g = geometry((64, 96), block_size=8, search_range=5, scale=1)
+    first = get_backend(CPU).open_stream(g, variant="candidates")
+    second = get_backend(CPU).open_stream(g, variant="candidates")
+    assert first._candidates_kernel is second._candidates_kernel
+    assert warp_candidates.match_candidates_kernel(8, first._candidates_layout) is first._candidates_kernel
+    first.close()
+    second.close()
