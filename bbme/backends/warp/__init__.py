@@ -98,7 +98,8 @@ class WarpBackend(Backend):
 
     family = "warp"
     #: Every variant; :meth:`variants` lists those the device runs (``graph`` replays
-    #: CUDA graphs on a GPU and Warp's recorded launches on the CPU).
+    #: CUDA graphs on a GPU and Warp's recorded launches on the CPU, of the search
+    #: ``GraphStream.SEARCH`` names for the device: ``candidates`` on a GPU).
     VARIANTS = {
         "graph": "bbme.backends.warp.graph:GraphStream",
         "split": "bbme.backends.warp.split:SplitStream",
@@ -112,7 +113,8 @@ class WarpBackend(Backend):
     CPU_ONLY = frozenset({"split"})
     #: The default variant per kind of device: the fastest there. On the CPU the
     #: pruned search on every core; on a GPU, where a frame's kernels take
-    #: microseconds, one graph launch instead of five launches.
+    #: microseconds, one graph launch instead of five launches, its search the
+    #: ``candidates`` one (a thread per few candidates of a block, not per block).
     DEFAULTS = {"gpu": "graph", "cpu": "split"}
 
     def __init__(self, name: str, *, kind: str, description: str, device):
