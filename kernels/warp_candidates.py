@@ -123,8 +123,8 @@ def _round_up(value: int, multiple: int) -> int:
 
 
 def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, cooperative: bool,
-                     rows: int = 1, multiprocessors: int = 1, per_lane: int = PER_LANE,
-                     max_threads: int = MAX_THREADS) -> CandidateLayout | None:
+                     rows: int = 1, multiprocessors: int = 1, per_lane: int | None = None,
+                     max_threads: int | None = None) -> CandidateLayout | None:
     """Choose a :class:`CandidateLayout`, or ``None`` if even one block's tiles exceed :data:`SHARED_BUDGET`.
 
     Parameters
@@ -137,8 +137,8 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
     rows, multiprocessors : int
         Block rows of a launch (batch * grid_h) and the device's
         multiprocessors, for the choice of ``chunk`` with lanes.
-    per_lane, max_threads : int
-        See :data:`PER_LANE` and :data:`MAX_THREADS`.
+    per_lane, max_threads : int, optional
+        :data:`PER_LANE` and :data:`MAX_THREADS` (as they are at the call) when omitted.
 
     With lanes, ``chunk`` minimises the lanes the busiest multiprocessor
     runs, ``ceil(rows * ceil(grid_w / chunk) / multiprocessors)`` thread
@@ -148,6 +148,8 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
     smaller thread block. With one lane, ``chunk`` is the largest that fits, up
     to :data:`MAX_CHUNK`, to save per-thread-block work.
     """
+    per_lane = PER_LANE if per_lane is None else per_lane
+    max_threads = MAX_THREADS if max_threads is None else max_threads
     candidates = 2 * reach + 1
     per_lane = max(1, min(per_lane, candidates))
     lanes = -(-candidates // per_lane)
