@@ -116,6 +116,7 @@ class OpenCLStream(Stream):
     #: File in :mod:`bbme.kernels` holding the match kernel, and the kernel's name.
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
+
     def __init__(self, backend, geometry, batch=1):
         batch = check_int("batch", batch, minimum=1)
         super().__init__(backend, geometry, batch)
