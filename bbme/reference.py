@@ -156,22 +156,23 @@ def find_obstacles(projection, top, bottom, *, block_size: int, scale: int, min_
     and ``y1`` exclusive). Listed largest area first, then left to right.
     """
     cell = block_size * scale
-    strong = np.asarray(projection) >= min_column_blocks
+    # Plain lists: the grid is one row of Gw columns, and list slices are
+    # cheaper than NumPy's per-element access on the per-frame host path.
+    projection, top, bottom = (np.asarray(a).tolist() for a in (projection, top, bottom))
     obstacles = []
-    c = 0
-    n = len(strong)
+    c, n = 0, len(projection)
     while c < n:
-        if not strong[c]:
+        if projection[c] < min_column_blocks:
             c += 1
             continue
         start = c
-        while c < n and strong[c]:
+        while c < n and projection[c] >= min_column_blocks:
             c += 1
         end = c  # exclusive
         obstacles.append(Obstacle(
-            x0=start * cell, y0=int(np.min(top[start:end])) * cell,
-            x1=end * cell, y1=int(np.max(bottom[start:end])) * cell,
-            blocks=int(np.sum(projection[start:end])),
+            x0=start * cell, y0=min(top[start:end]) * cell,
+            x1=end * cell, y1=max(bottom[start:end]) * cell,
+            blocks=sum(projection[start:end]),
         ))
     obstacles.sort(key=lambda o: (-o.area, o.x0))
     return obstacles

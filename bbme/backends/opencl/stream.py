@@ -133,6 +133,8 @@ class OpenCLStream(Stream):
         self._closed = False
         self._buffers: list[cl.Buffer] = []
         self._pending_upload = None
+        self._preloaded = None
+        self._preloaded_sets = 0
         self._slot = 0  # the processed buffer that receives the current frame
 
         grid = batch * g.grid_height * g.grid_width
@@ -271,6 +273,31 @@ class OpenCLStream(Stream):
         cl.enqueue_copy(self.queue, self.frames_buffer, frames, is_blocking=False)
         self._pending_upload = frames  # the host array must outlive the asynchronous copy
 
+    @property
+    def resident_preload(self) -> bool:
+        """On a GPU, preloaded frames stay in device memory (a CPU device's memory is host memory)."""
+        return self.is_gpu
+
+    def preload(self, frame_sets):
+        """Keep ``frame_sets`` (K, batch, H, W[, 3]) uint8 in one device buffer for :meth:`use_preloaded`."""
+        self._check_open()
+        expected = (self.batch,) + self.geometry.frame_shape
+        frame_sets = np.ascontiguousarray(frame_sets)
+        if frame_sets.dtype != np.uint8 or frame_sets.shape[1:] != expected:
+            raise ValueError(f"frame_sets must have shape (K, {', '.join(map(str, expected))}) and dtype "
+                             f"uint8, got {frame_sets.shape} {frame_sets.dtype}")
+        self._preloaded = self.allocate(frame_sets.nbytes)
+        cl.enqueue_copy(self.queue, self._preloaded, frame_sets, is_blocking=True)
+        self._preloaded_sets = len(frame_sets)
+
+    def use_preloaded(self, k):
+        """Copy preloaded set ``k`` into the input buffer, on the device."""
+        self._check_open()
+        if not 0 <= k < self._preloaded_sets:
+            raise IndexError(f"k must be in [0, {self._preloaded_sets}), got {k}")
+        size = self.frames_buffer.size
+        cl.enqueue_copy(self.queue, self.frames_buffer, self._preloaded, src_offset=k * size, byte_count=size)
+
     def preprocess(self):
         self._check_open()
         self._preprocess[self._slot].enqueue(self.queue)
@@ -336,5 +363,5 @@ class OpenCLStream(Stream):
         for buffer in self._buffers:
             buffer.release()
         self._buffers.clear()
-        self._pending_upload = None
+        self._pending_upload = self._preloaded = None
         self._closed = True
