@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 from ...params import check_int
 from .naive import NaiveStream
 
@@ -36,12 +34,7 @@ class CandidatesStream(NaiveStream):
             g.block_size, reach, g.proc_width, g.grid_width, cooperative=cooperative,
             rows=batch * g.grid_height, multiprocessors=max(1, getattr(device, "sm_count", 0) or 1))
         if self._candidates_layout is None:
-            warnings.warn(
-                f"bbme: variant 'candidates' cannot stage S={g.block_size} blocks with search range "
-                f"{g.search_range} in {warp_candidates.SHARED_BUDGET} bytes of shared memory; "
-                f"running the naive search kernel instead",
-                RuntimeWarning, stacklevel=4,
-            )
+            self.warn_naive_fallback("candidates", g, warp_candidates.SHARED_BUDGET)
             self._candidates_kernel = None
         else:
             self._candidates_kernel = warp_candidates.match_candidates_kernel(g.block_size, self._candidates_layout)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 from .stream import WarpStream
 
 
@@ -16,6 +18,16 @@ class NaiveStream(WarpStream):
 
     def _kernel_modules(self):
         return [*super()._kernel_modules(), (self._match_kernel.module, None)]
+
+    @staticmethod
+    def warn_naive_fallback(variant: str, geometry, shared_budget: int) -> None:
+        """Say that ``variant``'s tiles do not fit ``shared_budget`` and the naive search runs instead."""
+        warnings.warn(
+            f"bbme: variant {variant!r} cannot stage S={geometry.block_size} blocks with search range "
+            f"{geometry.search_range} in {shared_budget} bytes of shared memory; "
+            f"running the naive search kernel instead",
+            RuntimeWarning, stacklevel=5,
+        )
 
     def _match_kernels(self) -> None:
         g = self.geometry

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 from .naive import NaiveStream
 
 
@@ -22,12 +20,7 @@ class TiledStream(NaiveStream):
         reach = min(g.search_range, g.proc_width - g.block_size)
         self._layout = warp_tiled.tile_layout(g.block_size, reach, g.proc_width, g.grid_width)
         if self._layout is None:
-            warnings.warn(
-                f"bbme: variant 'tiled' cannot stage S={g.block_size} blocks with search range "
-                f"{g.search_range} in {warp_tiled.SHARED_BUDGET} bytes of shared memory; "
-                f"running the naive search kernel instead",
-                RuntimeWarning, stacklevel=4,
-            )
+            self.warn_naive_fallback("tiled", g, warp_tiled.SHARED_BUDGET)
             self._tiled_kernel = None
         else:
             chunk, strip = self._layout
