@@ -7,6 +7,7 @@ import numpy as np
 from . import reference
 from .backends import resolve, warn_fallback
 from .params import Geometry, Params, check_frame, check_grey, check_int
+from .presets import check_preset
 from .result import Result, StepOutputs
 
 __all__ = ["Detector", "BatchDetector", "block_match"]
@@ -15,7 +16,9 @@ __all__ = ["Detector", "BatchDetector", "block_match"]
 class _StreamingBase:
     """Shared by :class:`Detector` and :class:`BatchDetector`: backend choice and result assembly."""
 
-    def __init__(self, *, block_size, search_range, scale, min_column_blocks, backend, variant, maps, batch):
+    def __init__(self, *, preset, block_size, search_range, scale, min_column_blocks, backend, variant, maps,
+                 batch):
+        self.preset = check_preset(preset)
         self.params = Params(block_size=block_size, search_range=search_range, scale=scale,
                              min_column_blocks=min_column_blocks)
         if not isinstance(maps, (bool, np.bool_)):
@@ -97,6 +100,9 @@ class Detector(_StreamingBase):
 
     Parameters
     ----------
+    preset : str, keyword-only
+        Which stages run (see :data:`bbme.presets.PRESETS`); ``"paper"`` is
+        Kim & Do's rule exactly.
     block_size : int, keyword-only
         Block side S in processed pixels (default 8).
     search_range : int, keyword-only
@@ -123,10 +129,10 @@ class Detector(_StreamingBase):
     ...     result = det.process(frame)   # None for the first frame
     """
 
-    def __init__(self, *, block_size: int = 8, search_range: int = 16, scale: int = 2,
+    def __init__(self, *, preset: str = "paper", block_size: int = 8, search_range: int = 16, scale: int = 2,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True):
-        super().__init__(block_size=block_size, search_range=search_range, scale=scale,
+        super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
                          maps=maps, batch=1)
 
@@ -160,11 +166,11 @@ class BatchDetector(_StreamingBase):
     are those of :class:`Detector`, plus ``streams``.
     """
 
-    def __init__(self, *, streams: int, block_size: int = 8, search_range: int = 16, scale: int = 2,
-                 min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
+    def __init__(self, *, streams: int, preset: str = "paper", block_size: int = 8, search_range: int = 16,
+                 scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True):
         streams = check_int("streams", streams, minimum=1)
-        super().__init__(block_size=block_size, search_range=search_range, scale=scale,
+        super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
                          maps=maps, batch=streams)
 
