@@ -15,7 +15,7 @@ from .result import Obstacle
 
 __all__ = [
     "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
-    "block_match", "magnitude_image", "histogram", "peak_threshold", "column_extents",
+    "block_match", "runner_up", "texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
     "find_obstacles", "reduce",
 ]
 
@@ -116,6 +116,73 @@ def block_match(prev: np.ndarray, cur: np.ndarray, block_size: int, search_range
         best_cost[better] = sad[better]
         best_motion[better] = motion
     return best_motion, best_cost.astype(np.int32)
+
+
+#: ``runner_up`` of a block with no candidate more than one pixel away from its winner.
+NO_RUNNER_UP = np.iinfo(np.int32).max
+
+
+def runner_up(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, block_size: int, search_range: int):
+    """The best SAD among a block's candidates more than one pixel from its winner (step 4b).
+
+    Parameters
+    ----------
+    prev, cur : (H, W) uint8
+        Previous and current processed grey frames.
+    motion : (H // S, W // S) int32
+        The winners, as :func:`block_match` returns them.
+    block_size, search_range : int
+        S and R, as for :func:`block_match`.
+
+    Returns
+    -------
+    (H // S, W // S) int32
+        Per block, the smallest SAD over the candidates inside ``prev`` whose
+        motion ``m`` has ``|m - motion| > 1``; :data:`NO_RUNNER_UP` when there
+        is none. Against the winner's SAD it tells a unique match from an
+        ambiguous one (OpenCV StereoBM's ``uniquenessRatio`` test).
+    """
+    s = block_size
+    height, width = cur.shape
+    gh, gw = height // s, width // s
+    cur_blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
+    prev_rows = prev[: gh * s].astype(np.int32)
+    block_x = np.arange(gw) * s
+    pixel = np.arange(s)
+    best = np.full((gh, gw), NO_RUNNER_UP, dtype=np.int64)
+    for m in range(-search_range, search_range + 1):
+        x = block_x - m
+        inside = (x >= 0) & (x + s <= width)
+        if not inside.any():
+            continue
+        columns = np.clip(x[:, None] + pixel[None, :], 0, width - 1)
+        sad = np.abs(cur_blocks - prev_rows[:, columns].reshape(gh, s, gw, s)).sum(axis=(1, 3))
+        away = inside[None, :] & (np.abs(m - motion) > 1)
+        best = np.where(away, np.minimum(best, sad), best)
+    return best.astype(np.int32)
+
+
+def texture(cur: np.ndarray, block_size: int) -> np.ndarray:
+    """Horizontal gradient energy of each block (step 4c): the SAD of the block against itself shifted by one pixel.
+
+    Parameters
+    ----------
+    cur : (H, W) uint8
+        The current processed grey frame.
+    block_size : int
+        S.
+
+    Returns
+    -------
+    (H // S, W // S) int32
+        ``sum |cur[y, x + 1] - cur[y, x]|`` over the block's ``S`` rows and
+        its ``S - 1`` pairs of horizontally adjacent pixels (0 when S = 1).
+    """
+    s = block_size
+    height, width = cur.shape
+    gh, gw = height // s, width // s
+    blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
+    return np.abs(np.diff(blocks, axis=3)).sum(axis=(1, 3)).astype(np.int32)
 
 
 def magnitude_image(magnitude: np.ndarray, search_range: int) -> np.ndarray:

@@ -58,6 +58,8 @@ class StepOutputs:
     motion, cost : (grid_height, grid_width) int32, or None
     mask : (grid_height, grid_width) bool, or None
     motion_image : (grid_height, grid_width) uint8, or None
+    second, texture : (grid_height, grid_width) int32, or None
+        The match-confidence outputs (steps 4b and 4c), from confidence streams only.
     """
 
     histogram: np.ndarray
@@ -69,6 +71,8 @@ class StepOutputs:
     cost: np.ndarray | None = None
     mask: np.ndarray | None = None
     motion_image: np.ndarray | None = None
+    second: np.ndarray | None = None
+    texture: np.ndarray | None = None
 
 
 @dataclass

@@ -50,15 +50,22 @@ class Stream(ABC):
     batch : int
         Number of independent streams processed per launch. Frames are passed
         as one array of shape (batch, H, W) or (batch, H, W, 3).
+    confidence : bool
+        Also compute each block's match-confidence outputs (``docs/ALGORITHM.md``
+        steps 4b and 4c: the runner-up SAD and the texture). A confidence
+        stream's :meth:`download` always returns ``motion``, ``cost``,
+        ``second`` and ``texture``, which the host stages need; ``mask`` and
+        ``motion_image`` only with ``maps``.
     """
 
     #: Variant name, set by :meth:`Backend.open_stream` from the family's ``VARIANTS`` table.
     variant: str = ""
 
-    def __init__(self, backend: "Backend", geometry: Geometry, batch: int = 1):
+    def __init__(self, backend: "Backend", geometry: Geometry, batch: int = 1, *, confidence: bool = False):
         self.backend = backend
         self.geometry = geometry
         self.batch = batch
+        self.confidence = bool(confidence)
         self.primed = False  # True once a previous frame is on the device
 
     # -- steps -------------------------------------------------------------
@@ -72,7 +79,7 @@ class Stream(ABC):
 
     @abstractmethod
     def match(self) -> None:
-        """Step 4: block search of the current frame in the previous one."""
+        """Step 4: block search of the current frame in the previous one (and 4b-4c for a confidence stream)."""
 
     @abstractmethod
     def reduce(self) -> None:
@@ -188,10 +195,14 @@ class Backend(ABC):
             )
         return variant
 
-    def open_stream(self, geometry: Geometry, *, variant: str | None = None, batch: int = 1) -> Stream:
-        """Allocate buffers and compile (or fetch from cache) the variant's kernels."""
+    def open_stream(self, geometry: Geometry, *, variant: str | None = None, batch: int = 1,
+                    confidence: bool = False) -> Stream:
+        """Allocate buffers and compile (or fetch from cache) the variant's kernels.
+
+        ``confidence`` asks for the match-confidence outputs too (see :class:`Stream`).
+        """
         variant = self.resolve_variant(variant)
-        stream = load_object(self.VARIANTS[variant])(self, geometry, batch)
+        stream = load_object(self.VARIANTS[variant])(self, geometry, batch, confidence=confidence)
         stream.variant = variant
         return stream
 

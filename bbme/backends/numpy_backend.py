@@ -12,8 +12,8 @@ from .base import Backend, Stream
 class ReferenceStream(Stream):
     """Runs :mod:`bbme.reference` step by step; the host is its device."""
 
-    def __init__(self, backend, geometry, batch=1):
-        super().__init__(backend, geometry, batch)
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
+        super().__init__(backend, geometry, batch, confidence=confidence)
         self._frames = None
         self._current = None
         self._previous = None
@@ -32,18 +32,25 @@ class ReferenceStream(Stream):
                  for p, c in zip(self._previous, self._current)]
         self._motion = [m for m, _ in pairs]
         self._cost = [c for _, c in pairs]
+        if self.confidence:
+            self._second = [reference.runner_up(p, c, m, g.block_size, g.search_range)
+                            for p, c, m in zip(self._previous, self._current, self._motion)]
+            self._texture = [reference.texture(c, g.block_size) for c in self._current]
 
     def reduce(self):
         self._reduced = [reference.reduce(m, self.geometry.search_range) for m in self._motion]
 
     def download(self, maps):
         out = []
-        for motion, cost, r in zip(self._motion, self._cost, self._reduced):
+        for b, (motion, cost, r) in enumerate(zip(self._motion, self._cost, self._reduced)):
+            field = maps or self.confidence
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],
-                motion=motion if maps else None, cost=cost if maps else None,
+                motion=motion if field else None, cost=cost if field else None,
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
+                second=self._second[b] if self.confidence else None,
+                texture=self._texture[b] if self.confidence else None,
             ))
         return out
 

@@ -134,8 +134,8 @@ def _block_cost(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, block_siz
 class StereoBMStream(Stream):
     """The pipeline with ``cv2.StereoBM`` as the block search; the host is its device."""
 
-    def __init__(self, backend, geometry, batch=1):
-        super().__init__(backend, geometry, batch)
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
+        super().__init__(backend, geometry, batch, confidence=confidence)
         import cv2
 
         self._cv2 = cv2

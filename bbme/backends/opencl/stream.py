@@ -117,9 +117,9 @@ class OpenCLStream(Stream):
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         batch = check_int("batch", batch, minimum=1)
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
         g = geometry
         self.device: cl.Device = backend.device
         self.context: cl.Context = backend.context

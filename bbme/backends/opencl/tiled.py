@@ -34,9 +34,9 @@ class TiledStream(OpenCLStream):
     #: Bytes of local memory the staged rows may take; None derives it from the device.
     LOCAL_MEMORY_BUDGET: int | None = None
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         self._group_limit = None
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _tiling(self) -> dict[str, int]:
         g, device = self.geometry, self.device

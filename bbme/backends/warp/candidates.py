@@ -20,7 +20,7 @@ class CandidatesStream(NaiveStream):
     kernel instead, with a warning.
     """
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         import warp as wp
 
         from bbme.kernels import warp_candidates
@@ -38,7 +38,7 @@ class CandidatesStream(NaiveStream):
             self._candidates_kernel = None
         else:
             self._candidates_kernel = warp_candidates.match_candidates_kernel(g.block_size, self._candidates_layout)
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _kernel_modules(self):
         modules = super()._kernel_modules()

@@ -40,13 +40,13 @@ class GraphStream(WarpStream):
     #: its work from its ``_*_kernels`` methods on the calling thread.
     SEARCH = {"gpu": "candidates", "cpu": "tiled"}
 
-    def __new__(cls, backend, geometry, batch=1):
+    def __new__(cls, backend, geometry, batch=1, *, confidence=False):
         if cls is GraphStream:
             cls = graph_over(cls.SEARCH[backend.kind])
         return super().__new__(cls)
 
-    def __init__(self, backend, geometry, batch=1):
-        super().__init__(backend, geometry, batch)
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
+        super().__init__(backend, geometry, batch, confidence=confidence)
         self._queued = False  # True while this frame's match and reduce are queued in its graph
         self._graphs = [self._capture(slot) for slot in (0, 1)]
 

@@ -10,11 +10,11 @@ from .stream import WarpStream
 class NaiveStream(WarpStream):
     """Exhaustive search as written in :func:`bbme.reference.block_match`, one block per thread."""
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_naive
 
         self._match_kernel = warp_naive.match_naive
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _kernel_modules(self):
         return [*super()._kernel_modules(), (self._match_kernel.module, None)]

@@ -14,11 +14,11 @@ class PrunedStream(WarpStream):
     :meth:`advance`, plus one (batch, grid_h, PW) int32 scratch of column sums.
     """
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_pruned
 
         self._match_kernel = warp_pruned.match_pruned
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _allocate(self) -> None:
         g, wp = self.geometry, self._wp

@@ -21,13 +21,13 @@ from .pruned import PrunedStream
 class SplitStream(PrunedStream):
     """:class:`PrunedStream` whose row-parallel launches run as ``workers`` bands in parallel."""
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         #: Number of bands: one per logical core.
         self.workers = max(1, os.cpu_count() or 1)
         # Threads are started once here; a frame only hands them work.
         self._pool = (ThreadPoolExecutor(max_workers=self.workers - 1, thread_name_prefix="bbme-warp-split")
                       if self.workers > 1 else None)
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
         rows = geometry.grid_height
         parts = min(self.workers, rows)
         #: (first, end) block rows of each band.

@@ -36,9 +36,9 @@ class WarpStream(Stream):
     ROW_THREADS = 64
     COLUMN_THREADS = 32
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         batch = check_int("batch", batch, minimum=1)
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
         import warp as wp
 
         from bbme.kernels import warp_common, warp_reduce

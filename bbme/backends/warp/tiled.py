@@ -13,7 +13,7 @@ class TiledStream(NaiveStream):
     runs the naive kernel instead, with a warning.
     """
 
-    def __init__(self, backend, geometry, batch=1):
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_tiled
 
         g = geometry
@@ -25,7 +25,7 @@ class TiledStream(NaiveStream):
         else:
             chunk, strip = self._layout
             self._tiled_kernel = warp_tiled.match_tiled_kernel(g.block_size, chunk, strip)
-        super().__init__(backend, geometry, batch)
+        super().__init__(backend, geometry, batch, confidence=confidence)
 
     @property
     def _tile_threads(self) -> int:
