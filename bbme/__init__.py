@@ -10,13 +10,16 @@ NumPy reference in :mod:`bbme.reference`.
 from .backends import BackendUnavailableError, backends, unavailable, variants
 from .detector import BatchDetector, Detector, block_match
 from .params import Params
+from .presets import PRESETS, Preset
 from .result import Obstacle, Result
+from .stages.tracking import Track
 from .steering import Decision, Steering, steer
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Detector", "BatchDetector", "block_match", "backends", "unavailable", "variants",
-    "Params", "Result", "Obstacle", "BackendUnavailableError", "steer", "Steering", "Decision",
+    "Params", "Preset", "PRESETS", "Result", "Obstacle", "Track", "BackendUnavailableError", "steer", "Steering",
+    "Decision",
     "__version__",
 ]

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+
 import numpy as np
 
-from . import reference
 from .backends import resolve, warn_fallback
 from .params import Geometry, Params, check_frame, check_grey, check_int
-from .presets import check_preset
+from .presets import resolve_preset
 from .result import Result, StepOutputs
+from .stages.frame import HostStages
+from .steering import check_steering_options
 
 __all__ = ["Detector", "BatchDetector", "block_match"]
 
@@ -17,13 +21,19 @@ class _StreamingBase:
     """Shared by :class:`Detector` and :class:`BatchDetector`: backend choice and result assembly."""
 
     def __init__(self, *, preset, block_size, search_range, scale, min_column_blocks, backend, variant, maps,
-                 batch):
-        self.preset = check_preset(preset)
+                 batch, fps, path_width, margin):
+        self.preset = resolve_preset(preset)
         self.params = Params(block_size=block_size, search_range=search_range, scale=scale,
                              min_column_blocks=min_column_blocks)
         if not isinstance(maps, (bool, np.bool_)):
             raise TypeError(f"maps must be a bool, got {type(maps).__name__} {maps!r}")
         self.maps = bool(maps)
+        if fps is not None and (isinstance(fps, bool) or not isinstance(fps, numbers.Real)
+                                or not math.isfinite(fps) or fps <= 0):
+            raise ValueError(f"fps must be None or a positive number, got {fps!r}")
+        self.fps = None if fps is None else float(fps)
+        self.path_width, self.margin = check_steering_options(path_width=path_width, margin=margin)
+        self._stages: HostStages | None = None
         self._batch = batch
         self._backend, note = resolve(backend)
         self._variant = self._backend.resolve_variant(variant)
@@ -56,10 +66,11 @@ class _StreamingBase:
         return self._stream.memory() if self._stream is not None else {"device": 0, "host": 0}
 
     def reset(self) -> None:
-        """Start a new stream: forget the previous frame (and the frame size)."""
+        """Start a new stream: forget the previous frame, the frame size and the tracks."""
         if self._stream is not None:
             self._stream.close()
         self._stream = None
+        self._stages = None
         self._geometry = None
         self._index = 0
 
@@ -75,23 +86,27 @@ class _StreamingBase:
 
     def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
         if self._stream is None:
-            self._stream = self._backend.open_stream(geometry, variant=self._variant, batch=self._batch)
+            self._stream = self._backend.open_stream(geometry, variant=self._variant, batch=self._batch,
+                                                     confidence=self.preset.confidence)
+            self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
+                                      path_width=self.path_width, margin=self.margin)
             self._geometry = geometry
         outputs = self._stream.run(frames, maps=self.maps)
         self._index += 1
         return outputs
 
-    def _result(self, out: StepOutputs) -> Result:
-        g, p = self._geometry, self.params
-        obstacles = reference.find_obstacles(
-            out.projection, out.column_top, out.column_bottom,
-            block_size=p.block_size, scale=p.scale, min_column_blocks=p.min_column_blocks,
-        )
+    def _result(self, out: StepOutputs, stream: int = 0) -> Result:
+        found = self._stages(out, stream)
+        maps = self.maps
         return Result(
             frame_index=self._index - 1, histogram=out.histogram, threshold=int(out.threshold),
-            projection=out.projection, obstacles=obstacles, backend=self.backend, variant=self.variant,
-            frame_shape=g.frame_shape, motion=out.motion, cost=out.cost, mask=out.mask,
-            motion_image=out.motion_image, column_top=out.column_top, column_bottom=out.column_bottom,
+            projection=found.projection, obstacles=found.obstacles, backend=self.backend, variant=self.variant,
+            frame_shape=self._geometry.frame_shape, motion=out.motion if maps else None,
+            cost=out.cost if maps else None, mask=found.mask if maps else None,
+            motion_image=out.motion_image, column_top=found.column_top, column_bottom=found.column_bottom,
+            steering=found.steering, detections=found.detections, tracks=found.tracks or [],
+            valid=found.valid if maps else None, second=out.second if maps else None,
+            texture=out.texture if maps else None, background=found.background,
         )
 
 
@@ -100,9 +115,10 @@ class Detector(_StreamingBase):
 
     Parameters
     ----------
-    preset : str, keyword-only
-        Which stages run (see :data:`bbme.presets.PRESETS`); ``"paper"`` is
-        Kim & Do's rule exactly.
+    preset : str or Preset, keyword-only
+        Which stages run (see :data:`bbme.PRESETS`): ``"default"`` (match
+        confidence, ego-motion, tracking, steering with hysteresis) or
+        ``"paper"``, Kim & Do's rule exactly.
     block_size : int, keyword-only
         Block side S in processed pixels (default 8).
     search_range : int, keyword-only
@@ -118,9 +134,16 @@ class Detector(_StreamingBase):
         Kernel variant (see :func:`bbme.variants`); ``None`` picks the
         backend's fastest.
     maps : bool, keyword-only
-        Return the grid-shaped maps (motion, cost, mask, motion image) with
-        each result (default True). With False only the small results cross
-        from the device.
+        Return the grid-shaped maps (motion, cost, mask, motion image, and
+        the confidence maps where the preset has them) with each result
+        (default True). With False they are left out of the results; only
+        the small results cross from the device where the preset needs no
+        map on the host.
+    fps : float or None, keyword-only
+        Frame rate of the stream, for times to contact in seconds (default
+        None: in frames only).
+    path_width, margin : float, keyword-only
+        Steering settings of :func:`bbme.steer` (defaults 0.3 and 0).
 
     Examples
     --------
@@ -129,12 +152,12 @@ class Detector(_StreamingBase):
     ...     result = det.process(frame)   # None for the first frame
     """
 
-    def __init__(self, *, preset: str = "paper", block_size: int = 8, search_range: int = 16, scale: int = 2,
+    def __init__(self, *, preset="paper", block_size: int = 8, search_range: int = 16, scale: int = 2,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True):
+                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=1)
+                         maps=maps, batch=1, fps=fps, path_width=path_width, margin=margin)
 
     def process(self, frame: np.ndarray) -> Result | None:
         """Process the next frame.
@@ -166,13 +189,13 @@ class BatchDetector(_StreamingBase):
     are those of :class:`Detector`, plus ``streams``.
     """
 
-    def __init__(self, *, streams: int, preset: str = "paper", block_size: int = 8, search_range: int = 16,
+    def __init__(self, *, streams: int, preset="paper", block_size: int = 8, search_range: int = 16,
                  scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True):
+                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
         streams = check_int("streams", streams, minimum=1)
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=streams)
+                         maps=maps, batch=streams, fps=fps, path_width=path_width, margin=margin)
 
     @property
     def streams(self) -> int:
@@ -200,7 +223,7 @@ class BatchDetector(_StreamingBase):
         frames = np.ascontiguousarray(frames)
         geometry = self._check_shape(frames.shape[1:], "frames[i]")
         outputs = self._run(frames, geometry)
-        return None if outputs is None else [self._result(o) for o in outputs]
+        return None if outputs is None else [self._result(o, i) for i, o in enumerate(outputs)]
 
 
 def block_match(prev: np.ndarray, cur: np.ndarray, *, block_size: int, search_range: int,

@@ -1,19 +1,149 @@
-"""Named detector presets: which stages of ``docs/ALGORITHM.md`` a detector runs, with their settings."""
+"""Named detector presets: which stages of ``docs/ALGORITHM.md`` a detector runs, with their settings.
+
+``paper`` is Kim & Do's rule exactly (steps 1-9: the histogram peak is the
+background, faster blocks are obstacles, judged frame by frame). ``default``
+adds the stages that make it hold up on a moving robot (steps 10-15): match
+confidence, a robust ego-motion model, moving blocks in both directions,
+regions, tracking, and steering with hysteresis. ``docs/QUALITY.md`` measures
+both; every default below says why it is what it is.
+
+A preset is a frozen dataclass: make a variant with
+``dataclasses.replace(bbme.PRESETS["default"], uniqueness=10)`` and pass it as
+``Detector(preset=...)``.
+"""
 
 from __future__ import annotations
 
-__all__ = ["PRESETS", "check_preset"]
+import math
+import numbers
+from dataclasses import dataclass, fields
 
-#: name -> one-line description. ``paper`` is Kim & Do's rule exactly (steps 1-9).
-PRESETS: dict[str, str] = {
-    "paper": "Kim & Do's rule: the histogram peak is the background, faster blocks are obstacles",
+from .params import check_int
+
+__all__ = ["Preset", "PRESETS", "resolve_preset"]
+
+BACKGROUNDS = ("peak", "fit")
+OBSTACLE_RULES = ("columns", "regions")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """The stages a detector runs and their settings.
+
+    Attributes
+    ----------
+    name, description : str
+    confidence : bool
+        Compute match confidence (steps 4b, 4c, 10); blocks that fail it
+        neither vote for the background nor count as moving.
+    uniqueness : int
+        Percent by which every candidate more than a pixel from the winner
+        must be worse than the winner (StereoBM's ``uniquenessRatio``).
+    min_texture : int
+        Mean absolute horizontal gradient, grey levels, a block needs.
+    background : str
+        ``"peak"``: the histogram peak of ``|motion|`` (the paper); ``"fit"``:
+        the robust pseudo-perspective fit of step 11.
+    fit_terms : int
+        1, 3 or 5 terms of the background model.
+    min_fit_blocks : int
+        Confident blocks a fit needs; with fewer, nothing is moving.
+    spread_floor : float
+        Smallest spread of the background's residuals, pixels.
+    spreads : float
+        Robust standard deviations a moving block departs from the background by.
+    min_residual : float
+        Pixels a moving block departs from the background by, at least.
+    obstacles : str
+        ``"columns"``: the paper's vertical projection (step 9); ``"regions"``:
+        connected groups of moving blocks (step 13).
+    min_region_blocks : int
+        Moving blocks a region needs to be an obstacle.
+    region_bridge : int
+        Blocks of gap a region spans.
+    tracking : bool
+        Follow obstacles over frames (step 14); only confirmed tracks are
+        reported as obstacles.
+    confirm_hits, confirm_window : int
+        Detections within the last frames that confirm a track.
+    max_misses : int
+        Frames a confirmed track is kept without a detection.
+    min_iou : float
+        Overlap of a detection with a track's predicted box that continues it.
+    hold : int
+        Frames a new steering decision must persist (1: every frame's own).
+    stop_ttc_s, stop_ttc_frames : float
+        A confirmed track ahead closer than this in time stops the robot at once.
+    """
+
+    name: str
+    description: str
+    confidence: bool = False
+    uniqueness: int = 15
+    min_texture: int = 4
+    background: str = "peak"
+    fit_terms: int = 5
+    min_fit_blocks: int = 20
+    spread_floor: float = 0.5
+    spreads: float = 3.0
+    min_residual: float = 1.5
+    obstacles: str = "columns"
+    min_region_blocks: int = 8
+    region_bridge: int = 1
+    tracking: bool = False
+    confirm_hits: int = 3
+    confirm_window: int = 5
+    max_misses: int = 5
+    min_iou: float = 0.1
+    hold: int = 1
+    stop_ttc_s: float = 1.0
+    stop_ttc_frames: float = 15.0
+
+    def __post_init__(self) -> None:
+        for name in ("uniqueness", "min_texture", "min_fit_blocks", "region_bridge"):
+            check_int(name, getattr(self, name), minimum=0)
+        for name in ("min_region_blocks", "confirm_hits", "confirm_window", "hold"):
+            check_int(name, getattr(self, name), minimum=1)
+        check_int("max_misses", self.max_misses, minimum=0)
+        if self.fit_terms not in (1, 3, 5) or isinstance(self.fit_terms, bool):
+            raise ValueError(f"fit_terms must be 1, 3 or 5, got {self.fit_terms!r}")
+        if self.confirm_hits > self.confirm_window:
+            raise ValueError(f"confirm_hits must be <= confirm_window ({self.confirm_window}), "
+                             f"got {self.confirm_hits}")
+        for name in ("spread_floor", "spreads", "min_residual", "min_iou", "stop_ttc_s", "stop_ttc_frames"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
+                    or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name, allowed in (("background", BACKGROUNDS), ("obstacles", OBSTACLE_RULES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        if self.background == "fit" and not self.confidence:
+            raise ValueError("background='fit' needs confidence=True: the fit uses only confident blocks")
+        if self.obstacles == "regions" and not self.confidence:
+            raise ValueError("obstacles='regions' needs confidence=True: without it the mask stays on the device")
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(
+        "paper", "Kim & Do's rule: the histogram peak is the background, faster blocks are obstacles, "
+                 "each frame judged alone"),
+    "default": Preset(
+        "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
+                   "and steering with hysteresis",
+        confidence=True, background="fit", obstacles="regions", tracking=True, hold=3),
 }
 
 
-def check_preset(preset) -> str:
-    """Return ``preset`` if it names a preset, else raise naming the known ones."""
+def resolve_preset(preset) -> Preset:
+    """A :class:`Preset` from a name in :data:`PRESETS` or a :class:`Preset` itself."""
+    if isinstance(preset, Preset):
+        return preset
     if not isinstance(preset, str):
-        raise TypeError(f"preset must be a string, got {type(preset).__name__} {preset!r}")
+        raise TypeError(f"preset must be a preset name or a bbme.Preset, got {type(preset).__name__} {preset!r}")
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
-    return preset
+    return PRESETS[preset]

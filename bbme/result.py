@@ -102,9 +102,26 @@ class Result:
     projection : (grid_width,) int32
         Masked blocks per block column.
     obstacles : list of Obstacle
-        Largest area first.
+        What the preset reports, largest area first: the frame's own
+        obstacles (``paper``), or the boxes of the confirmed tracks (presets
+        that track).
     backend, variant : str
         What computed it.
+    steering : Steering or None
+        The preset's steering decision for this frame (held by hysteresis
+        where the preset smooths it).
+    detections : list of Obstacle
+        This frame's own obstacles, before tracking (equal to ``obstacles``
+        for presets that do not track).
+    tracks : list of Track
+        The live tracks (confirmed or not), for presets that track; else empty.
+    valid : (grid_height, grid_width) bool or None
+        Confident blocks (presets with match confidence, ``maps=True``).
+    second, texture : (grid_height, grid_width) int32 or None
+        Runner-up cost and texture of each block (presets with match confidence, ``maps=True``).
+    background : BackgroundModel or None
+        The fitted background motion (presets that fit one); ``None`` also
+        when too few blocks were confident to fit it.
     """
 
     frame_index: int
@@ -121,6 +138,13 @@ class Result:
     motion_image: np.ndarray | None = None
     column_top: np.ndarray | None = field(default=None, repr=False)
     column_bottom: np.ndarray | None = field(default=None, repr=False)
+    steering: "Steering | None" = None
+    detections: list[Obstacle] = field(default_factory=list)
+    tracks: list = field(default_factory=list)
+    valid: np.ndarray | None = None
+    second: np.ndarray | None = None
+    texture: np.ndarray | None = None
+    background: object | None = None
 
     @property
     def frame_width(self) -> int:

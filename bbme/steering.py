@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from .params import check_int
 from .result import Obstacle, Result
 
-__all__ = ["Decision", "Steering", "steer"]
+__all__ = ["Decision", "Steering", "steer", "check_steering_options"]
 
 
 class Decision(str, enum.Enum):
@@ -79,6 +79,12 @@ def _check_fraction(name: str, value, *, low: float, high: float, low_inclusive:
         bound = "[" if low_inclusive else "("
         raise ValueError(f"{name} must be in {bound}{low}, {high}], got {value!r}")
     return value
+
+
+def check_steering_options(*, path_width, margin) -> tuple[float, float]:
+    """Validate :func:`steer`'s ``path_width`` and ``margin``; return them as floats."""
+    return (_check_fraction("path_width", path_width, low=0.0, high=1.0, low_inclusive=False),
+            _check_fraction("margin", margin, low=0.0, high=1.0, low_inclusive=True))
 
 
 def _obstacle_spans(obstacles, frame_width: int, margin_px: int) -> list[tuple[int, int]]:

@@ -1,0 +1,65 @@
+"""Match confidence: which blocks' motion can be trusted (``docs/ALGORITHM.md`` step 10)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import Geometry
+
+__all__ = ["searchable_range", "confident_blocks"]
+
+
+def searchable_range(geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
+    """The motions each block column can be given: candidates inside the previous frame.
+
+    Returns
+    -------
+    lowest, highest : (grid_width,) int64
+        Block column ``bx`` (left edge ``x0 = bx * S``) searches motions
+        ``lowest[bx] .. highest[bx]``: ``m <= x0`` keeps the candidate's left
+        edge ``x0 - m`` inside the frame, ``m >= x0 + S - w`` its right edge.
+    """
+    g = geometry
+    x0 = np.arange(g.grid_width, dtype=np.int64) * g.block_size
+    highest = np.minimum(g.search_range, x0)
+    lowest = -np.minimum(g.search_range, g.proc_width - g.block_size - x0)
+    return lowest, highest
+
+
+def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, texture: np.ndarray, *,
+                     geometry: Geometry, uniqueness: int, min_texture: int) -> np.ndarray:
+    """Blocks whose match is trustworthy.
+
+    A block is confident when all three hold:
+
+    * **texture**: its horizontal gradient energy is at least ``min_texture``
+      grey levels per pixel pair, ``texture >= min_texture * S * (S - 1)``;
+    * **uniqueness**: no candidate more than a pixel from the winner comes
+      within ``uniqueness`` percent of its cost,
+      ``100 * second > (100 + uniqueness) * cost`` (StereoBM's test);
+    * **a minimum inside the range**: the winner is not at either end of the
+      motions the block can search (:func:`searchable_range`), where the
+      true minimum may lie beyond: the search range's ends, and at the frame's
+      left and right edges, where part of the range is cut off.
+
+    Parameters
+    ----------
+    motion, cost, second, texture : (grid_height, grid_width) int32
+        The device's maps (steps 4, 4b, 4c).
+    geometry : Geometry
+    uniqueness : int
+        Percent, >= 0.
+    min_texture : int
+        Grey levels, >= 0.
+
+    Returns
+    -------
+    (grid_height, grid_width) bool
+    """
+    g = geometry
+    pairs = g.block_size * (g.block_size - 1)
+    textured = texture.astype(np.int64) >= min_texture * pairs
+    unique = 100 * second.astype(np.int64) > (100 + uniqueness) * cost.astype(np.int64)
+    lowest, highest = searchable_range(g)
+    inside = (motion > lowest[None, :]) & (motion < highest[None, :])
+    return textured & unique & inside
