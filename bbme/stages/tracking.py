@@ -70,22 +70,24 @@ class _ConstantVelocity:
         return float(self.x[1])
 
 
-@dataclass
+@dataclass(frozen=True)
 class Track:
-    """One obstacle followed over frames.
+    """One obstacle followed over frames, as it stands in one frame.
 
     Attributes
     ----------
     track_id : int
         Unique within a detector's stream, from 1.
     box : Obstacle
-        The track's current box, input pixels (filtered centre and width; rows from the last detection).
+        The track's box in this frame, input pixels: the detection associated
+        with it, or in a frame without one, the last one moved by the
+        track's velocity.
     age : int
-        Frames since the track began.
+        Frames since the track began (0 in its first frame).
     hits : int
         Frames in which a detection was associated with it.
     misses : int
-        Consecutive frames without one, up to now.
+        Consecutive frames without one, up to this frame.
     confirmed : bool
     velocity : float
         Centre column's speed across the image, input pixels per frame (positive to the right).
@@ -100,18 +102,15 @@ class Track:
 
     track_id: int
     box: Obstacle
-    age: int = 0
-    hits: int = 1
-    misses: int = 0
-    confirmed: bool = False
-    velocity: float = 0.0
-    expansion: float = 0.0
-    ttc_frames: float | None = None
-    ttc_s: float | None = None
-    motion: str = ""
-    _centre: _ConstantVelocity | None = field(default=None, repr=False, compare=False)
-    _width: _ConstantVelocity | None = field(default=None, repr=False, compare=False)
-    _recent: deque = field(default_factory=deque, repr=False, compare=False)
+    age: int
+    hits: int
+    misses: int
+    confirmed: bool
+    velocity: float
+    expansion: float
+    ttc_frames: float | None
+    ttc_s: float | None
+    motion: str
 
     def as_dict(self) -> dict:
         """JSON-ready form."""
@@ -121,6 +120,21 @@ class Track:
             "ttc_frames": None if self.ttc_frames is None else round(self.ttc_frames, 2),
             "ttc_s": None if self.ttc_s is None else round(self.ttc_s, 3), "motion": self.motion,
         }
+
+
+@dataclass
+class _State:
+    """A track's memory between frames."""
+
+    track_id: int
+    box: Obstacle
+    centre: _ConstantVelocity
+    width: _ConstantVelocity
+    recent: deque = field(default_factory=deque)
+    age: int = 0
+    hits: int = 1
+    misses: int = 0
+    confirmed: bool = False
 
 
 class Tracker:
@@ -149,59 +163,64 @@ class Tracker:
         self.max_misses = max_misses
         self.min_iou = min_iou
         self.fps = fps
-        self.tracks: list[Track] = []
+        self._states: list[_State] = []
         self._next_id = 1
 
     def reset(self) -> None:
-        self.tracks = []
+        self._states = []
         self._next_id = 1
 
     def update(self, detections: list[Obstacle]) -> list[Track]:
-        """Advance one frame with its ``detections``; returns the live tracks (confirmed or not)."""
-        predicted = [self._predict(track) for track in self.tracks]
+        """Advance one frame with its ``detections``; returns the live tracks (confirmed or not), oldest first."""
+        predicted = [self._predict(state) for state in self._states]
         pairs = self._associate(predicted, detections)
-        matched_tracks = {t for t, _ in pairs}
+        matched_states = {t for t, _ in pairs}
         matched_detections = {d for _, d in pairs}
         for t, d in pairs:
-            self._correct(self.tracks[t], detections[d])
+            self._correct(self._states[t], detections[d])
         survivors = []
-        for index, track in enumerate(self.tracks):
-            if index not in matched_tracks:
-                track.misses += 1
-                track._recent.append(False)
-                track.box = predicted[index]
-            while len(track._recent) > self.confirm_window:
-                track._recent.popleft()
-            if not track.confirmed and sum(track._recent) >= self.confirm_hits:
-                track.confirmed = True
-            if track.misses <= (self.max_misses if track.confirmed else self.confirm_window - self.confirm_hits):
-                survivors.append(track)
+        for index, state in enumerate(self._states):
+            if index not in matched_states:
+                state.misses += 1
+                state.recent.append(False)
+                state.box = predicted[index]
+            while len(state.recent) > self.confirm_window:
+                state.recent.popleft()
+            if not state.confirmed and sum(state.recent) >= self.confirm_hits:
+                state.confirmed = True
+            if state.misses <= (self.max_misses if state.confirmed else self.confirm_window - self.confirm_hits):
+                survivors.append(state)
         for d, detection in enumerate(detections):
             if d not in matched_detections:
                 survivors.append(self._start(detection))
-        self.tracks = survivors
-        for track in self.tracks:
-            self._describe(track)
-        return list(self.tracks)
+        self._states = survivors
+        return [self._snapshot(state) for state in self._states]
 
     # -- steps ---------------------------------------------------------------
-    def _start(self, detection: Obstacle) -> Track:
-        sd = self.cell / 2
-        track = Track(self._next_id, detection,
-                      _centre=_ConstantVelocity(detection.center_x, measurement_sd=sd, acceleration_sd=sd / 2),
-                      _width=_ConstantVelocity(detection.width, measurement_sd=sd, acceleration_sd=sd / 4))
-        track._recent.append(True)
-        if self.confirm_hits <= 1:
-            track.confirmed = True
+    def _start(self, detection: Obstacle) -> _State:
+        # A box's edges are known to about a block: its centre to half a block, its width to a block.
+        # People accelerate slowly against that, and their width changes more slowly still.
+        half = self.cell / 2
+        state = _State(self._next_id, detection,
+                       centre=_ConstantVelocity(detection.center_x, measurement_sd=half, acceleration_sd=half / 4),
+                       width=_ConstantVelocity(detection.width, measurement_sd=self.cell, acceleration_sd=half / 8))
+        state.recent.append(True)
+        state.confirmed = self.confirm_hits <= 1
         self._next_id += 1
-        return track
+        return state
 
-    def _predict(self, track: Track) -> Obstacle:
-        track.age += 1
-        centre = track._centre.predict()
-        width = max(track._width.predict(), 1.0)
-        return Obstacle(x0=int(round(centre - width / 2)), y0=track.box.y0,
-                        x1=int(round(centre + width / 2)), y1=track.box.y1, blocks=track.box.blocks)
+    def _predict(self, state: _State) -> Obstacle:
+        """Advance the filters one frame; the box they predict, for association and for a frame without detection.
+
+        The box moves with the centre's velocity but keeps its last width: growth
+        extrapolated over frames without evidence would inflate it.
+        """
+        state.age += 1
+        centre = state.centre.predict()
+        state.width.predict()
+        shift = int(round(centre - state.box.center_x))
+        return Obstacle(x0=state.box.x0 + shift, y0=state.box.y0, x1=state.box.x1 + shift, y1=state.box.y1,
+                        blocks=state.box.blocks)
 
     def _associate(self, predicted: list[Obstacle], detections: list[Obstacle]) -> list[tuple[int, int]]:
         if not predicted or not detections:
@@ -210,27 +229,28 @@ class Tracker:
         rows, cols = linear_sum_assignment(-overlap)
         return [(int(r), int(c)) for r, c in zip(rows, cols) if overlap[r, c] >= self.min_iou]
 
-    def _correct(self, track: Track, detection: Obstacle) -> None:
-        track._centre.update(detection.center_x)
-        track._width.update(detection.width)
-        track.hits += 1
-        track.misses = 0
-        track._recent.append(True)
-        centre, width = track._centre.value, max(track._width.value, 1.0)
-        track.box = Obstacle(x0=int(round(centre - width / 2)), y0=detection.y0,
-                             x1=int(round(centre + width / 2)), y1=detection.y1, blocks=detection.blocks)
+    def _correct(self, state: _State, detection: Obstacle) -> None:
+        state.centre.update(detection.center_x)
+        state.width.update(detection.width)
+        state.hits += 1
+        state.misses = 0
+        state.recent.append(True)
+        state.box = detection
 
-    def _describe(self, track: Track) -> None:
-        width = max(track._width.value, 1.0)
-        track.velocity = track._centre.rate
-        track.expansion = track._width.rate / width
-        grows = track.expansion > MIN_EXPANSION and track.hits >= self.confirm_hits
-        track.ttc_frames = 1.0 / track.expansion if grows else None
-        track.ttc_s = track.ttc_frames / self.fps if grows and self.fps else None
-        lateral = abs(track.velocity) / width
-        if track.hits < self.confirm_hits or max(lateral, abs(track.expansion)) <= MIN_EXPANSION:
-            track.motion = ""
-        elif lateral > abs(track.expansion):
-            track.motion = "crossing"
+    def _snapshot(self, state: _State) -> Track:
+        width = max(state.width.value, 1.0)
+        velocity = state.centre.rate
+        expansion = state.width.rate / width
+        grows = expansion > MIN_EXPANSION and state.hits >= self.confirm_hits
+        ttc_frames = 1.0 / expansion if grows else None
+        ttc_s = ttc_frames / self.fps if grows and self.fps else None
+        lateral = abs(velocity) / width
+        if state.hits < self.confirm_hits or max(lateral, abs(expansion)) <= MIN_EXPANSION:
+            motion = ""
+        elif lateral > abs(expansion):
+            motion = "crossing"
         else:
-            track.motion = "approaching" if track.expansion > 0 else "receding"
+            motion = "approaching" if expansion > 0 else "receding"
+        return Track(track_id=state.track_id, box=state.box, age=state.age, hits=state.hits, misses=state.misses,
+                     confirmed=state.confirmed, velocity=velocity, expansion=expansion, ttc_frames=ttc_frames,
+                     ttc_s=ttc_s, motion=motion)
