@@ -1,11 +1,14 @@
 """Drawing what the detector sees: the annotated frame and the paper's Fig. 3 panels.
 
-:func:`annotate` draws obstacle boxes, the free space across the image and
+:func:`annotate` draws obstacle boxes (with track ids, times to contact and
+motion labels where the preset tracks), the free space across the image and
 the steering decision on a copy of the input frame. :func:`panels` lays out
-the six views of Kim & Do's Fig. 3 for one frame: (a) the scene, (b) the
-motion grey map, (c) the motion histogram with its threshold, (d) the binary
-mask of fast blocks, (e) the mask's vertical projection and (f) the
-detection.
+six views of one frame. For the ``paper`` preset they are Kim & Do's Fig. 3:
+(a) the scene, (b) the motion grey map, (c) the motion histogram with its
+threshold, (d) the binary mask of fast blocks, (e) the mask's vertical
+projection and (f) the detection. For presets with match confidence, (c)
+shows the confident blocks, (d) the moving blocks and (e) each confident
+block's departure from the fitted background motion.
 """
 
 from __future__ import annotations
@@ -63,6 +66,17 @@ def _check_frame_matches(frame: np.ndarray, result: Result) -> None:
         raise ValueError(f"frame must have the result's size {result.frame_shape[:2]}, got {frame.shape[:2]}")
 
 
+def _track_caption(track) -> str:
+    parts = [f"#{track.track_id}"]
+    if track.ttc_s is not None:
+        parts.append(f"{track.ttc_s:.1f}s")
+    elif track.ttc_frames is not None:
+        parts.append(f"{track.ttc_frames:.0f}f")
+    if track.motion:
+        parts.append(track.motion)
+    return " ".join(parts)
+
+
 def annotate(frame: np.ndarray, result: Result, steering: Steering | None = None) -> np.ndarray:
     """The input frame with obstacle boxes and, if given, the free space and steering decision.
 
@@ -71,9 +85,13 @@ def annotate(frame: np.ndarray, result: Result, steering: Steering | None = None
     frame : (H, W) or (H, W, 3) uint8
         The frame ``result`` was computed for.
     result : Result
+        Its confirmed tracks are drawn with their id, time to contact and
+        motion (``#3 1.2s approaching``), unconfirmed ones thin and grey;
+        without tracks its obstacles are numbered by size.
     steering : Steering or None
         Drawn as a strip along the bottom (green free intervals, the target
-        brighter, red blocked columns), an arrow and the decision's name.
+        brighter, red blocked columns), an arrow and the decision's name;
+        ``None`` draws the result's own decision where it has one.
 
     Returns
     -------
@@ -85,9 +103,19 @@ def annotate(frame: np.ndarray, result: Result, steering: Steering | None = None
     height, width = image.shape[:2]
     unit = max(height, width) / 640.0
     thick = max(1, int(round(2 * unit)))
-    for i, ob in enumerate(result.obstacles):
-        cv2.rectangle(image, (ob.x0, ob.y0), (ob.x1 - 1, ob.y1 - 1), _RED, thick)
-        _label(image, f"#{i + 1}", (ob.x0, ob.y0), scale=0.45 * unit, colour=_RED)
+    if result.tracks:
+        for track in result.tracks:
+            ob = track.box
+            if track.confirmed:
+                cv2.rectangle(image, (ob.x0, ob.y0), (ob.x1 - 1, ob.y1 - 1), _RED, thick)
+                _label(image, _track_caption(track), (max(ob.x0, 0), max(ob.y0, 0)), scale=0.45 * unit, colour=_RED)
+            else:
+                cv2.rectangle(image, (ob.x0, ob.y0), (ob.x1 - 1, ob.y1 - 1), _GREY, 1)
+    else:
+        for i, ob in enumerate(result.obstacles):
+            cv2.rectangle(image, (ob.x0, ob.y0), (ob.x1 - 1, ob.y1 - 1), _RED, thick)
+            _label(image, f"#{i + 1}", (ob.x0, ob.y0), scale=0.45 * unit, colour=_RED)
+    steering = steering if steering is not None else result.steering
     if steering is not None:
         _draw_steering(image, steering, unit)
     _label(image, f"frame {result.frame_index}  threshold {result.threshold}  {len(result.obstacles)} obstacle(s)",
@@ -249,15 +277,46 @@ def panels(frame: np.ndarray, result: Result, params: Params, steering: Steering
     cell = params.block_size * params.scale
     motion_map = _grid_to_frame(result.motion_image, (height, width), cell)
     mask_map = _grid_to_frame(result.mask.astype(np.uint8) * 255, (height, width), cell)
+    if result.valid is None:
+        middle_top = _histogram_tile(np.asarray(result.histogram), int(result.threshold), tile)
+        mask_caption = "(d) binary mask"
+        middle_bottom = _projection_tile(np.asarray(result.projection), result.mask.shape[0],
+                                         params.min_column_blocks, width, cell, tile)
+    else:
+        valid_map = _grid_to_frame(result.valid.astype(np.uint8) * 255, (height, width), cell)
+        middle_top = _tile(valid_map, tile, "(c) confident blocks", nearest=True)
+        mask_caption = "(d) moving blocks"
+        middle_bottom = _tile(_departure_image(result, (height, width), cell), tile,
+                              "(e) motion - background", nearest=True)
     row_top = np.hstack([
         _tile(image, tile, "(a) scene"),
         _tile(motion_map, tile, "(b) motion grey map", nearest=True),
-        _histogram_tile(np.asarray(result.histogram), int(result.threshold), tile),
+        middle_top,
     ])
     row_bottom = np.hstack([
-        _tile(mask_map, tile, "(d) binary mask", nearest=True),
-        _projection_tile(np.asarray(result.projection), result.mask.shape[0], params.min_column_blocks,
-                         width, cell, tile),
+        _tile(mask_map, tile, mask_caption, nearest=True),
+        middle_bottom,
         _tile(annotate(image, result, steering), tile, "(f) detection"),
     ])
     return np.vstack([row_top, row_bottom])
+
+
+#: Pixels of departure from the background at which the departure image saturates.
+DEPARTURE_FULL_SCALE = 4.0
+
+
+def _departure_image(result: Result, frame_hw: tuple[int, int], cell: int) -> np.ndarray:
+    """Confident blocks coloured by ``motion - background``: blue slower (leftward), red faster; others black."""
+    grid = np.zeros(result.valid.shape + (3,), np.uint8)
+    if result.background is not None:
+        departure = np.clip((result.motion - result.background.field) / DEPARTURE_FULL_SCALE, -1.0, 1.0)
+        level = (np.abs(departure) * 255).astype(np.uint8)
+        grid[..., 2] = np.where(departure > 0, level, 0)   # red: moving right of the background
+        grid[..., 0] = np.where(departure < 0, level, 0)   # blue: moving left of it
+        grid[..., 1] = np.where(result.valid, 40, 0)       # confident blocks a dark green, so they show
+        grid[~result.valid] = 0
+    out = np.zeros(frame_hw + (3,), np.uint8)
+    painted = np.repeat(np.repeat(grid, cell, axis=0), cell, axis=1)
+    h, w = min(painted.shape[0], frame_hw[0]), min(painted.shape[1], frame_hw[1])
+    out[:h, :w] = painted[:h, :w]
+    return out
