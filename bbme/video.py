@@ -1,9 +1,4 @@
-"""Frame sources (video files, image folders and patterns, cameras) and output writers.
-
-Sources are iterables of (H, W, 3) BGR uint8 frames that fail loudly: a file
-that cannot be opened, a video that ends before the frame count its header
-announces, a camera that stops delivering, or a frame whose size differs
-from the first each raise :class:`InputError` with one line saying so.
+"""Output writers (videos, PNG folders, JSON lines); the frame sources, re-exported from :mod:`bbme.sources`.
 
 Writers always leave a valid file behind: video frames go through
 ``cv2.VideoWriter`` and are finalised by :meth:`FrameWriter.close` (also on
@@ -17,10 +12,13 @@ import json
 import os
 import re
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import cv2
 import numpy as np
+
+from .sources import (IMAGE_SUFFIXES, CameraSource, FrameSource, ImageFolderSource, ImagePatternSource,
+                      InputError, IterableSource, TruncatedInputError, VideoFileSource, open_source, quiet_opencv)
+from .sources.files import _premature_end  # noqa: F401  (kept importable from here)
 
 __all__ = [
     "InputError", "TruncatedInputError", "OutputError",
@@ -32,272 +30,10 @@ __all__ = [
 
 #: Output suffixes written as video, with their fourcc.
 VIDEO_SUFFIXES = {".mp4": "mp4v", ".m4v": "mp4v", ".mov": "mp4v", ".avi": "MJPG", ".mkv": "mp4v"}
-#: Image suffixes an input folder is scanned for.
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm", ".pbm", ".jp2"}
-
-
-class InputError(RuntimeError):
-    """An input cannot be opened, cannot be decoded or stops delivering frames."""
-
-
-class TruncatedInputError(InputError):
-    """A video or image sequence ended before the frame count its header announced."""
 
 
 class OutputError(RuntimeError):
     """An output path cannot be written."""
-
-
-def quiet_opencv() -> None:
-    """Silence OpenCV's and FFmpeg's own console messages; the sources report problems themselves.
-
-    FFmpeg's level is read once, when OpenCV first opens a video, so this
-    must run before that; a level the user set in ``OPENCV_FFMPEG_LOGLEVEL``
-    is kept.
-    """
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
-    try:
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-    except AttributeError:  # builds without the logging module
-        pass
-
-
-# -- sources ---------------------------------------------------------------
-
-
-class FrameSource:
-    """An iterable of (H, W, 3) BGR uint8 frames, all of one size.
-
-    Attributes
-    ----------
-    name : str
-        How messages refer to the source.
-    fps : float or None
-        Frame rate the source declares, if any.
-    frame_count : int or None
-        Frames the source announces, if known (not for cameras).
-    frames_read : int
-        Frames delivered so far.
-    """
-
-    name: str = "input"
-    fps: float | None = None
-    frame_count: int | None = None
-
-    def __init__(self) -> None:
-        self.frames_read = 0
-        self._shape: tuple[int, ...] | None = None
-
-    def _frames(self) -> Iterator[np.ndarray]:
-        raise NotImplementedError
-
-    def __iter__(self) -> Iterator[np.ndarray]:
-        for frame in self._frames():
-            if frame.ndim == 2:
-                frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
-            elif frame.shape[2] == 4:
-                frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2BGR)
-            if self._shape is None:
-                self._shape = frame.shape
-            elif frame.shape != self._shape:
-                raise InputError(
-                    f"{self.name}: frame {self.frames_read} is {frame.shape[1]}x{frame.shape[0]}, "
-                    f"but the first was {self._shape[1]}x{self._shape[0]}; all frames must have one size"
-                )
-            self.frames_read += 1
-            yield frame
-
-    def close(self) -> None:
-        """Release the device or file."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-def _premature_end(read: int, announced: int | None) -> bool:
-    """True when ``read`` frames fall short of ``announced``.
-
-    Containers estimate their frame count from the duration for some codecs,
-    and may be one frame off (or about 1% on long clips), so a shortfall of
-    up to ``1 + announced // 100`` frames counts as a normal end.
-    """
-    return announced is not None and read < announced - (1 + announced // 100)
-
-
-class _CaptureSource(FrameSource):
-    """Frames from a ``cv2.VideoCapture`` that announces a frame count."""
-
-    def __init__(self, capture: cv2.VideoCapture, name: str):
-        super().__init__()
-        self._capture = capture
-        self.name = name
-        fps = capture.get(cv2.CAP_PROP_FPS)
-        self.fps = float(fps) if np.isfinite(fps) and 0 < fps <= 1000 else None
-        count = capture.get(cv2.CAP_PROP_FRAME_COUNT)
-        self.frame_count = int(count) if np.isfinite(count) and count > 0 else None
-
-    def _frames(self):
-        while True:
-            ok, frame = self._capture.read()
-            if not ok or frame is None:
-                break
-            yield frame
-        if self.frames_read == 0:
-            raise InputError(f"{self.name} holds no decodable frame (corrupt or truncated?)")
-        if _premature_end(self.frames_read, self.frame_count):
-            raise TruncatedInputError(
-                f"{self.name} ended after {self.frames_read} of the {self.frame_count} frames it announces "
-                f"(truncated or corrupt)"
-            )
-
-    def close(self) -> None:
-        self._capture.release()
-
-
-class VideoFileSource(_CaptureSource):
-    """A video file (anything FFmpeg decodes, GIFs included)."""
-
-    def __init__(self, path: str | os.PathLike):
-        path = Path(path)
-        if not path.exists():
-            raise InputError(f"no such file: {path}")
-        if not path.is_file():
-            raise InputError(f"not a regular file: {path}")
-        if not os.access(path, os.R_OK):
-            raise InputError(f"cannot read {path}: permission denied")
-        capture = cv2.VideoCapture(str(path))
-        if not capture.isOpened():
-            capture.release()
-            raise InputError(f"cannot open video {path}: not a video OpenCV can decode, or corrupt or truncated")
-        super().__init__(capture, f"video {path}")
-
-
-class ImagePatternSource(_CaptureSource):
-    """Numbered images named by a printf pattern such as ``frames/%05d.jpg`` (``cv2.CAP_IMAGES``)."""
-
-    def __init__(self, pattern: str):
-        folder = Path(pattern).parent
-        if not folder.is_dir():
-            raise InputError(f"no such folder: {folder} (in image pattern {pattern})")
-        capture = cv2.VideoCapture(str(pattern), cv2.CAP_IMAGES)
-        if not capture.isOpened():
-            capture.release()
-            raise InputError(f"no image matches the pattern {pattern}")
-        super().__init__(capture, f"image sequence {pattern}")
-        self.fps = None  # image sequences carry no frame rate
-
-
-def _natural_key(path: Path):
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
-
-
-class ImageFolderSource(FrameSource):
-    """Every image file of a folder, in natural name order (``2.png`` before ``10.png``)."""
-
-    def __init__(self, folder: str | os.PathLike):
-        super().__init__()
-        folder = Path(folder)
-        if not folder.is_dir():
-            raise InputError(f"no such folder: {folder}")
-        try:
-            entries = list(folder.iterdir())
-        except OSError as exc:
-            raise InputError(f"cannot list folder {folder}: {exc.strerror or exc}") from None
-        self.files = sorted((p for p in entries if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
-                            key=_natural_key)
-        if not self.files:
-            raise InputError(f"folder {folder} holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
-        self.name = f"image folder {folder}"
-        self.frame_count = len(self.files)
-
-    def _frames(self):
-        for path in self.files:
-            frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if frame is None:
-                raise InputError(f"cannot read image {path}: unreadable, corrupt or not an image")
-            yield frame
-
-
-class CameraSource(FrameSource):
-    """A camera by its OpenCV index; a camera never ends, so any failed read is an error."""
-
-    def __init__(self, index: int):
-        super().__init__()
-        self.index = int(index)
-        self.name = f"camera {self.index}"
-        self._capture = cv2.VideoCapture(self.index)
-        if not self._capture.isOpened():
-            self._capture.release()
-            raise InputError(f"cannot open camera {self.index}: no such device, or it is busy or not permitted")
-        fps = self._capture.get(cv2.CAP_PROP_FPS)
-        self.fps = float(fps) if np.isfinite(fps) and 0 < fps <= 1000 else None
-
-    def _frames(self):
-        while True:
-            ok, frame = self._capture.read()
-            if not ok or frame is None:
-                if self.frames_read == 0:
-                    raise InputError(f"camera {self.index} opened but delivered no frame")
-                raise InputError(f"camera {self.index} stopped delivering frames after {self.frames_read} frames")
-            yield frame
-
-    def close(self) -> None:
-        self._capture.release()
-
-
-class IterableSource(FrameSource):
-    """Frames from any iterable of arrays (a generated clip, a list)."""
-
-    def __init__(self, frames: Iterable[np.ndarray], *, name: str = "frames", fps: float | None = None,
-                 frame_count: int | None = None):
-        super().__init__()
-        self._iterable = frames
-        self.name = name
-        self.fps = fps
-        if frame_count is None and hasattr(frames, "__len__"):
-            frame_count = len(frames)
-        self.frame_count = frame_count
-
-    def _frames(self):
-        for i, frame in enumerate(self._iterable):
-            if not isinstance(frame, np.ndarray) or frame.dtype != np.uint8 or frame.ndim not in (2, 3) \
-                    or (frame.ndim == 3 and frame.shape[2] not in (3, 4)):
-                raise InputError(f"{self.name}: frame {i} is not an (H, W) or (H, W, 3) uint8 image")
-            yield frame
-
-
-def open_source(spec) -> FrameSource:
-    """Open an input named on the command line.
-
-    Parameters
-    ----------
-    spec : str, os.PathLike or int
-        A camera index (an int, or a string of digits that is not an
-        existing path), a printf pattern of numbered images (contains ``%``,
-        e.g. ``frames/%05d.jpg``), a folder of images, or a video file.
-
-    Raises
-    ------
-    InputError
-        One line naming what cannot be opened and why.
-    """
-    if isinstance(spec, bool):
-        raise TypeError(f"spec must be a path or a camera index, got bool {spec!r}")
-    if isinstance(spec, int):
-        return CameraSource(spec)
-    if not isinstance(spec, (str, os.PathLike)):
-        raise TypeError(f"spec must be a path or a camera index, got {type(spec).__name__} {spec!r}")
-    text = os.fspath(spec)
-    if text.isdigit() and not os.path.exists(text):
-        return CameraSource(int(text))
-    if "%" in Path(text).name:
-        return ImagePatternSource(text)
-    if os.path.isdir(text):
-        return ImageFolderSource(text)
-    return VideoFileSource(text)
 
 
 # -- writers ---------------------------------------------------------------
