@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 import bbme
-from bbme.commands.detect import Progress, Stats
+from bbme.commands import reporting
+from bbme.commands.detect import Stats
 from bbme.render import panel_shape
 from bbme.synthetic import SyntheticClip
 from bbme.video import VideoFileWriter
@@ -356,23 +357,31 @@ class FakeTerminal(io.StringIO):
 
 @pytest.mark.parametrize("tty", [True, False])
 def test_progress_bar_only_on_a_terminal(monkeypatch, tty):
-    monkeypatch.setattr(Progress, "DELAY_S", 0.0)
-    monkeypatch.setattr(Progress, "INTERVAL_S", 3600.0)  # after the first drawing, only finish() draws
+    monkeypatch.setattr(reporting, "PROGRESS_DELAY_S", 0.0)
     stream = FakeTerminal(tty)
-    bar = Progress(40, enabled=True, stream=stream)
-    bar._last = -3600.0
-    bar.update(10)
-    bar.update(39)
-    bar.update(40)
-    bar.finish()
+    bar = reporting.progress_bar(40, enabled=True, stream=stream)
+    for _ in range(40):
+        bar.update(1)
+    bar.close()
     text = stream.getvalue()
     if tty:
-        drawn = text.split("\r")[1:]
-        assert len(drawn) == 2 and drawn[0].startswith("[#######...") and "10/40 frames" in drawn[0]
-        assert drawn[1].startswith("[" + "#" * 30 + "] 40/40 frames") and drawn[1].endswith(" fps\n")
+        assert "40/40" in text and "frame/s" in text and text.endswith("\n")
     else:
         assert text == ""
-    assert Progress(None, enabled=False, stream=FakeTerminal(True)).enabled is False
+    silent = FakeTerminal(True)
+    bar = reporting.progress_bar(None, enabled=False, stream=silent)
+    bar.update(5)
+    bar.close()
+    assert silent.getvalue() == ""
+
+
+def test_progress_bar_waits_until_a_run_lasts():
+    stream = FakeTerminal(True)
+    bar = reporting.progress_bar(10, enabled=True, stream=stream)  # the real delay, 0.5 s
+    for _ in range(10):
+        bar.update(1)
+    bar.close()
+    assert stream.getvalue() == ""
 
 
 def test_summary_statistics():

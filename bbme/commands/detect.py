@@ -2,17 +2,21 @@
 
 Outputs, each optional: ``--out`` the input with obstacle boxes and the
 steering decision drawn on it, ``--panels`` the paper's Fig. 3 view of each
-frame, ``--json`` one JSON object per frame. Every input frame after the
-first (which has nothing to be compared with) appears in every output, in
-order.
+frame, ``--json`` one JSON object per frame (``--json -``: on standard
+output, everything else then on standard error), ``--serve`` a live view in
+the browser (:mod:`bbme.liveview`). Every input frame after the first (which
+has nothing to be compared with) appears in every output, in order.
 
-Each JSON line holds ``frame`` (the input frame's index, from 1),
-``threshold``, ``obstacles`` (boxes ``x0, y0, x1, y1`` in input pixels,
-exclusive ends, and their ``blocks``), the steering ``decision``, ``free``
-intervals, ``target`` and ``offset`` (see ``docs/STEERING.md``), and
-``time_s``: the wall time of ``Detector.process`` for that frame. The
-detector is warmed up on the first frame beforehand, so kernel compilation
-is in no frame's time.
+Each JSON line is a :func:`bbme.records.frame_record`: ``frame`` (the input
+frame's index, from 1), ``stamp_ns``/``stamp_s`` (the frame's timestamp: a
+bag's message time, a file's index / fps, a camera's clock), ``threshold``,
+``obstacles``, the steering ``decision``, ``free``, ``target`` and
+``offset``, ``time_s`` (the wall time of ``Detector.process`` for that
+frame) and ``latency_s`` (from the frame's arrival from the source to its
+decision). The detector is warmed up on the first frame beforehand, so
+kernel compilation is in no frame's time. The end summary gives the speed,
+the latency's p50 and p99 and, when no output file is asked for, the
+obstacles per frame and the decisions taken.
 
 Exit status: 0 when the whole input was processed; 1 when the input or an
 output failed (one line on stderr says what; whatever was processed before
@@ -39,15 +43,19 @@ import threading
 import time
 import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import render
 from ..backends import BackendUnavailableError
 from ..detector import Detector
+from ..records import frame_record, result_steering
+from ..sources.pacing import paced
 from ..steering import steer
 from ..video import (FrameSource, InputError, JsonLinesWriter, OutputError, check_output_path, open_source,
                      open_writer, quiet_opencv)
+from .docs import shipped_doc
+from .reporting import Stats, StdoutClosed, StdoutJsonLines, progress_bar
+from .serve import add_live_view_arguments, live_view_or_none, serve_address_or_error
 
 #: Frame rate of the written videos when the input declares none (image sequences, some cameras).
 DEFAULT_FPS = 25.0
@@ -68,7 +76,7 @@ def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--scale", type=int, default=2, help="integer downscale factor before matching (2)")
     group.add_argument("--min-column-blocks", type=int, default=3, metavar="N",
                        help="masked blocks a block column needs to count as obstacle (3)")
-    group = parser.add_argument_group("steering (see docs/STEERING.md)")
+    group = parser.add_argument_group(f"steering (the rule: {shipped_doc('STEERING.md')})")
     group.add_argument("--path-width", type=float, default=0.3, metavar="F",
                        help="fraction of the image width the robot needs to pass (0.3)")
     group.add_argument("--margin", type=float, default=0.0, metavar="F",
@@ -77,15 +85,18 @@ def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_output_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("outputs")
-    group.add_argument("--out", metavar="FILE.mp4",
+    group.add_argument("-o", "--out", metavar="FILE.mp4",
                        help="annotated video: boxes, free space and steering decision (or a folder for PNGs)")
     group.add_argument("--panels", metavar="FILE.mp4|DIR",
                        help="the paper's Fig. 3 view per frame, as a video or a folder of PNGs "
                             "(frame_NNNNNN.png; earlier ones there are replaced)")
-    group.add_argument("--json", metavar="FILE.jsonl", help="one JSON object per frame")
+    group.add_argument("-j", "--json", metavar="FILE.jsonl",
+                       help="one JSON object per frame; '-' writes them to standard output (all else to stderr)")
     group.add_argument("--fps", type=float, default=None,
                        help=f"frame rate of written videos (default: the input's, else {DEFAULT_FPS:g})")
     group.add_argument("--no-progress", action="store_true", help="never show the progress bar")
+    group.add_argument("-q", "--quiet", action="store_true",
+                       help="no progress bar and no end summary (warnings and errors are still printed)")
 
 
 EPILOG = ("Exit status: 0 done; 1 the input or an output failed (what was processed is still written); "
@@ -96,11 +107,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EPILOG
     parser.add_argument("input",
                         help="a video file, a folder of images, a printf pattern of numbered images "
-                             "(frames/%%05d.jpg) or a camera index (0)")
+                             "(frames/%%05d.jpg), a camera index (0), or a bag (.mcap, .db3, .bag, "
+                             "or a rosbag2 folder)")
+    parser.add_argument("--topic", default=None,
+                        help="image topic of a bag (default: its only image topic)")
     parser.add_argument("--max-frames", type=int, default=None, metavar="N",
                         help="read at most N input frames (a camera runs until Ctrl-C otherwise)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="deliver a recording's frames at their recorded pace (by their timestamps)")
     add_detector_arguments(parser)
     add_output_arguments(parser)
+    add_live_view_arguments(parser)
 
 
 # -- the pipeline -----------------------------------------------------------
@@ -136,76 +153,6 @@ def make_detector(args: argparse.Namespace, *, maps: bool) -> Detector:
         message = str(warning.message)
         error(f"warning: {message[len('bbme: '):] if message.startswith('bbme: ') else message}")
     return detector
-
-
-@dataclass
-class Stats:
-    """Per-frame detector times, in seconds."""
-
-    times: list[float] = field(default_factory=list)
-
-    @property
-    def frames(self) -> int:
-        return len(self.times)
-
-    def mean_fps(self) -> float:
-        total = sum(self.times)
-        return self.frames / total if total > 0 else math.inf
-
-    def worst_fps(self) -> float:
-        worst = max(self.times, default=0.0)
-        return 1.0 / worst if worst > 0 else math.inf
-
-
-class Progress:
-    """A one-line progress bar on stderr, drawn only on a terminal and only once a run lasts.
-
-    Its rate is frames per second of the whole loop (decoding, detection,
-    drawing, writing), since the start.
-    """
-
-    DELAY_S = 0.5
-    INTERVAL_S = 0.1
-
-    def __init__(self, total: int | None, *, enabled: bool, stream=None):
-        self.stream = stream if stream is not None else sys.stderr
-        self.total = total
-        self.enabled = enabled and getattr(self.stream, "isatty", lambda: False)()
-        self.start = time.perf_counter()
-        self._last = 0.0
-        self._done = 0
-        self._drawn = False
-
-    def update(self, done: int) -> None:
-        self._done = done
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self.start < self.DELAY_S or now - self._last < self.INTERVAL_S:
-            return
-        self._last = now
-        self._draw(now)
-
-    def _draw(self, now: float) -> None:
-        elapsed = now - self.start
-        fps = self._done / elapsed if elapsed > 0 else 0.0
-        if self.total:
-            fraction = min(1.0, self._done / self.total)
-            filled = int(30 * fraction)
-            text = f"\r[{'#' * filled}{'.' * (30 - filled)}] {self._done}/{self.total} frames  {fps:6.1f} fps"
-        else:
-            text = f"\r{self._done} frames  {fps:6.1f} fps"
-        self.stream.write(text)
-        self.stream.flush()
-        self._drawn = True
-
-    def finish(self) -> None:
-        """Draw the final count (if the bar is showing) and end its line."""
-        if self._drawn:
-            self._draw(time.perf_counter())
-            self.stream.write("\n")
-            self.stream.flush()
-            self._drawn = False
 
 
 @contextmanager
@@ -260,24 +207,18 @@ class Outputs:
         self.tile_width = tile_width
         self.annotated = open_writer(out, fps) if out else None
         self.panels = open_writer(panels, fps) if panels else None
-        self.json = JsonLinesWriter(json_path) if json_path else None
+        self.json = json_writer(json_path)
 
-    def write(self, frame, result, steering, seconds: float) -> None:
+    def write(self, frame, result, steering, record: dict) -> None:
+        """Write one frame: its JSON ``record`` first (the decision goes out at once), then the images."""
         index = result.frame_index
+        if self.json is not None:
+            self.json.write(record)
         if self.annotated is not None:
             self.annotated.write(render.annotate(frame, result, steering), index)
         if self.panels is not None:
             image = render.panels(frame, result, self.params, steering, tile_width=self.tile_width)
             self.panels.write(image, index)
-        if self.json is not None:
-            record = {
-                "frame": index,
-                "threshold": result.threshold,
-                "obstacles": [o.as_dict() for o in result.obstacles],
-                **steering.as_dict(),
-                "time_s": round(seconds, 6),
-            }
-            self.json.write(record)
 
     def close(self) -> None:
         for writer in (self.annotated, self.panels, self.json):
@@ -293,14 +234,31 @@ class Outputs:
             parts.append(f"{self.json.path} ({self.json.lines_written} lines)")
         return parts
 
+    @property
+    def files(self) -> bool:
+        """Whether any output goes to a file (JSON on standard output does not count)."""
+        return any(w is not None for w in (self.annotated, self.panels)) or isinstance(self.json, JsonLinesWriter)
+
+
+def json_writer(json_path: str | None):
+    """The JSON lines writer for ``--json``: none, standard output for ``-``, else a file."""
+    if not json_path:
+        return None
+    return StdoutJsonLines() if json_path == "-" else JsonLinesWriter(json_path)
+
+
+def info_stream(args: argparse.Namespace):
+    """Where summaries go: standard error when the JSON lines take standard output."""
+    return sys.stderr if getattr(args, "json", None) == "-" else sys.stdout
+
 
 def check_outputs(args: argparse.Namespace) -> None:
     """Fail before any work if an output cannot be written or two outputs share a path."""
-    paths = [p for p in (args.out, args.panels, args.json) if p]
+    paths = [p for p in (args.out, args.panels, args.json) if p and p != "-"]
     for path in (args.out, args.panels):
         if path:
             check_output_path(path)
-    if args.json:
+    if args.json and args.json != "-":
         json_path = Path(args.json)
         parent = json_path.parent if str(json_path.parent) else Path(".")
         if not parent.is_dir():
@@ -324,12 +282,15 @@ def warm_up(detector: Detector, frame) -> None:
 
 
 def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespace, *,
-                 input_name: str) -> int:
+                 input_name: str, live=None) -> int:
     """Detect on every frame of ``source`` and write the outputs ``args`` asks for.
 
-    Returns the exit status (see the module's docstring) after printing the
-    summary on stdout and, on failure, one line on stderr.
+    ``live``, if given, gets every frame's findings (``publish(frame, result,
+    steering, record)``) as soon as they are known. Returns the exit status
+    (see the module's docstring) after printing the summary and, on failure,
+    one line on stderr.
     """
+    quiet = getattr(args, "quiet", False)
     fps = args.fps if args.fps else (source.fps or DEFAULT_FPS)
     if not (math.isfinite(fps) and fps > 0):
         error(f"--fps must be a positive number, got {args.fps}")
@@ -343,13 +304,18 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
     total = source.frame_count
     if args.max_frames is not None and (total is None or args.max_frames < total):
         total = args.max_frames
-    progress = Progress(None if total is None else max(total - 1, 0), enabled=not args.no_progress)
+    progress = progress_bar(None if total is None else max(total - 1, 0), enabled=not (args.no_progress or quiet))
+    frames = source.frames_with_time()
+    if getattr(args, "realtime", False):
+        frames = paced(frames, on_missing=lambda: error(f"warning: {input_name} has no timestamps; "
+                                                         f"--realtime does not pace it"))
     stats = Stats()
     status, problem = 0, None
     started = time.perf_counter()
     try:
         with stop_on_interrupt() as interrupt:
-            for count, frame in enumerate(source, start=1):
+            for count, (frame, stamp_ns) in enumerate(frames, start=1):
+                arrived = time.perf_counter()
                 try:
                     if count == 1:
                         warm_up(detector, frame)
@@ -359,10 +325,15 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                     raise InputError(f"{input_name}: {exc}") from None
                 seconds = time.perf_counter() - tick
                 if result is not None:
-                    steering = steer(result, path_width=args.path_width, margin=args.margin)
-                    outputs.write(frame, result, steering, seconds)
-                    stats.times.append(seconds)
-                    progress.update(stats.frames)
+                    steering = result_steering(result, path_width=args.path_width, margin=args.margin)
+                    latency = time.perf_counter() - arrived
+                    record = frame_record(result, steering, stamp_ns=stamp_ns, seconds=seconds, latency_s=latency)
+                    outputs.write(frame, result, steering, record)
+                    if live is not None:
+                        live.publish(frame, result, steering, record)
+                    stats.add(seconds=seconds, latency_s=latency, obstacles=len(result.obstacles),
+                              decision=steering.decision)
+                    progress.update(1)
                 if interrupt["stop"]:
                     raise KeyboardInterrupt
                 if args.max_frames is not None and count >= args.max_frames:
@@ -372,27 +343,36 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                                   f"consecutive frames and needs at least 2")
     except (InputError, OutputError) as exc:
         status, problem = 1, str(exc)
+    except StdoutClosed as exc:
+        problem = f"{exc}; stopped"
     except KeyboardInterrupt:
         status, problem = 130, f"interrupted after {stats.frames} frames"
     finally:
         with sigint_deferred():
-            progress.finish()
+            progress.close()
             outputs.close()
             source.close()
     elapsed = time.perf_counter() - started
+    report_end(stats, detector, outputs, elapsed=elapsed, quiet=quiet, stream=info_stream(args))
+    if problem:
+        error(problem + ("; what was processed is written" if outputs.describe() and stats.frames else ""))
+    return status
+
+
+def report_end(stats: Stats, detector: Detector, outputs: Outputs, *, elapsed: float, quiet: bool, stream) -> None:
+    """The end summary: speed and latency, the detections when no output file was asked for, what was written."""
+    if quiet:
+        return
     if stats.frames:
-        print(f"bbme: {stats.frames} frames on {detector.backend} ({detector.variant}): "
-              f"mean {stats.mean_fps():.1f} fps, worst {stats.worst_fps():.1f} fps "
-              f"(detector time); {elapsed:.1f} s in all")
+        print(stats.speed_line(detector.backend, detector.variant, elapsed), file=stream)
+        if not outputs.files:
+            print(stats.detection_line(), file=stream)
     else:
-        print("bbme: no frame processed")
+        print("bbme: no frame processed", file=stream)
     written = outputs.describe()
     if written:
-        print("bbme: wrote " + ", ".join(written))
-    sys.stdout.flush()
-    if problem:
-        error(problem + ("; what was processed is written" if written and stats.frames else ""))
-    return status
+        print("bbme: wrote " + ", ".join(written), file=stream)
+    stream.flush()
 
 
 def detector_or_error(args: argparse.Namespace, *, maps: bool) -> Detector | int:
@@ -429,13 +409,20 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if not steering_options_valid(args):
         return 2
+    serve_at = serve_address_or_error(args)
+    if isinstance(serve_at, int):
+        return serve_at
     try:
-        source = open_source(args.input)
+        source = open_source(args.input, topic=args.topic)
     except InputError as exc:
         error(str(exc))
         return 1
-    detector = detector_or_error(args, maps=bool(args.panels))
+    detector = detector_or_error(args, maps=bool(args.panels) or serve_at is not None)
     if isinstance(detector, int):
         source.close()
         return detector
-    return run_pipeline(source, detector, args, input_name=str(args.input))
+    with live_view_or_none(serve_at, detector, args) as live:
+        if live is False:
+            source.close()
+            return 1
+        return run_pipeline(source, detector, args, input_name=str(args.input), live=live)
