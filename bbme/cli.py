@@ -13,7 +13,8 @@ import sys
 #: subcommand -> (module, one-line help)
 COMMANDS = {
     "demo": ("bbme.commands.demo", "run the detector on a generated clip and write the annotated video and panels"),
-    "detect": ("bbme.commands.detect", "run the detector on a video, image folder or camera"),
+    "detect": ("bbme.commands.detect", "run the detector on a video, image folder, camera or bag"),
+    "ros2": ("bbme.commands.ros2", "run the detector as a ROS 2 node (pip install 'bbme[ros2]')"),
     "backends": ("bbme.commands.backends", "list what can run here and why the rest cannot"),
     "bench": ("bbme.commands.bench", "benchmark every backend and kernel variant"),
 }
