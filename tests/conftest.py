@@ -50,6 +50,14 @@ def required_backends() -> list[str]:
     return [n.strip() for n in os.environ.get("BBME_REQUIRE_BACKENDS", "").split(",") if n.strip()]
 
 
+def skip_unless_required(extra: str, reason: str):
+    """Skip with ``reason``, or fail where ``BBME_REQUIRE_EXTRAS`` (comma-separated, set by CI) names ``extra``."""
+    required = {n.strip() for n in os.environ.get("BBME_REQUIRE_EXTRAS", "").split(",") if n.strip()}
+    if extra in required:
+        pytest.fail(f"{reason} (BBME_REQUIRE_EXTRAS requires {extra})")
+    pytest.skip(reason)
+
+
 def read_video(path) -> list[np.ndarray]:
     """Every frame of a written video, read back with OpenCV."""
     capture = cv2.VideoCapture(str(path))

@@ -17,6 +17,8 @@ from bbme.sources import BagSource, InputError, open_source
 from bbme.sources.rosimage import ImageMessageError, bgr8_fields, message_to_bgr
 from bbme.synthetic import SyntheticClip
 
+from conftest import skip_unless_required
+
 TOPIC = "/camera/image_raw"
 T0 = 1_700_000_000_000_000_000  # header stamps of the first frame, ns
 PERIOD = 50_000_000
@@ -76,7 +78,10 @@ def write_ros1_bag(path, frames):
 
 @pytest.fixture(autouse=True)
 def _rosbags():
-    pytest.importorskip("rosbags", reason="rosbags is not installed (pip install 'bbme[bags]')")
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        skip_unless_required("bags", "rosbags is not installed (pip install 'bbme[bags]')")
 
 
 def detect(*args):

@@ -23,6 +23,7 @@ from bbme.records import frame_record
 from bbme.synthetic import SyntheticClip
 from bbme.video import VideoFileWriter
 
+from conftest import skip_unless_required
 from devtools import Browser, find_chromium
 
 
@@ -167,8 +168,11 @@ PROBE = """(() => {
 def chromium():
     path = find_chromium()
     if path is None:
-        pytest.skip("no Chromium here (Debian: apt-get install chromium; .ci/run installs it)")
-    pytest.importorskip("websocket", reason="websocket-client is not installed (pip install -e '.[test]')")
+        skip_unless_required("chromium", "no Chromium here (Debian: apt-get install chromium; .ci/run installs it)")
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        skip_unless_required("chromium", "websocket-client is not installed (pip install -e '.[test]')")
     return path
 
 

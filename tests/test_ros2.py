@@ -28,6 +28,8 @@ from bbme.ros2.convert import fill_detections, twist_values
 from bbme.ros2.params import all_parameters, detector_parameters
 from bbme.synthetic import SyntheticClip
 
+from conftest import skip_unless_required
+
 ROS_ENV = {"ROS_DOMAIN_ID": str(random.SystemRandom().randint(1, 101)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 SPEEDS = {"forward_speed": 0.3, "turn_forward_speed": 0.1, "turn_speed": 0.7}
 
@@ -116,7 +118,7 @@ def test_twist_and_detections_from_a_record():
 def ros():
     problem = missing()
     if problem:
-        pytest.skip(problem)
+        skip_unless_required("ros2", problem)
     with pytest.MonkeyPatch.context() as patch:
         for key, value in ROS_ENV.items():
             patch.setenv(key, value)
