@@ -136,12 +136,16 @@ def test_events_end_when_the_run_ends(findings):
 
 
 def test_a_port_in_use_is_one_clear_line(tmp_path, findings):
+    clip = tmp_path / "clip.avi"
+    with VideoFileWriter(clip, 10) as writer:
+        for frame in SyntheticClip(3, height=64, width=64, seed=1):
+            writer.write(frame)
     with start_live_view("127.0.0.1:0", params=findings[1]) as live:
         port = live.url.rsplit(":", 1)[1].strip("/")
-        run = subprocess.run([sys.executable, "-m", "bbme", "detect", str(tmp_path), "--serve", f"127.0.0.1:{port}"],
-                             capture_output=True, text=True, timeout=60)
+        run = subprocess.run([sys.executable, "-m", "bbme", "detect", clip, "--backend", "numpy",
+                              "--serve", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
-    assert "folder" in run.stderr or "cannot serve the live view" in run.stderr  # the input is checked first
+    assert run.stderr.count("\n") == 1 and f"cannot serve the live view at 127.0.0.1:{port}" in run.stderr
 
 
 # -- a real browser --------------------------------------------------------------
