@@ -9,7 +9,7 @@ import numpy as np
 
 from .backends import resolve, warn_fallback
 from .params import Geometry, Params, check_frame, check_grey, check_int
-from .presets import resolve_preset
+from .presets import DEFAULT_PRESET, resolve_preset
 from .result import Result, StepOutputs
 from .stages.frame import HostStages
 from .steering import check_steering_options
@@ -152,7 +152,7 @@ class Detector(_StreamingBase):
     ...     result = det.process(frame)   # None for the first frame
     """
 
-    def __init__(self, *, preset="paper", block_size: int = 8, search_range: int = 16, scale: int = 2,
+    def __init__(self, *, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 2,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
@@ -189,7 +189,7 @@ class BatchDetector(_StreamingBase):
     are those of :class:`Detector`, plus ``streams``.
     """
 
-    def __init__(self, *, streams: int, preset="paper", block_size: int = 8, search_range: int = 16,
+    def __init__(self, *, streams: int, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16,
                  scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
         streams = check_int("streams", streams, minimum=1)

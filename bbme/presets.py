@@ -20,7 +20,7 @@ from dataclasses import dataclass, fields
 
 from .params import check_int
 
-__all__ = ["Preset", "PRESETS", "resolve_preset"]
+__all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "resolve_preset"]
 
 BACKGROUNDS = ("peak", "fit")
 OBSTACLE_RULES = ("columns", "regions")
@@ -136,6 +136,10 @@ PRESETS: dict[str, Preset] = {
                    "and steering with hysteresis",
         confidence=True, background="fit", obstacles="regions", tracking=True, hold=3),
 }
+
+
+#: What ``Detector()`` and the command line run when no preset is named.
+DEFAULT_PRESET = "paper"
 
 
 def resolve_preset(preset) -> Preset:

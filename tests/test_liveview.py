@@ -68,7 +68,7 @@ def findings():
         result = det.process(frame)
         if result is not None:
             steering = bbme.steer(result)
-            out.append((frame, result, steering, frame_record(result, steering)))
+            out.append((frame, result, steering, frame_record(result)))
     return out, det.params
 
 

@@ -74,13 +74,14 @@ def test_without_ros_the_command_says_what_to_install():
 
 def test_every_detector_option_is_a_parameter():
     options = {n for n, p in inspect.signature(bbme.Detector.__init__).parameters.items()
-               if p.kind is inspect.Parameter.KEYWORD_ONLY} - {"maps"}
+               if p.kind is inspect.Parameter.KEYWORD_ONLY} - {"maps", "fps"}
     specs = {s.name: s for s in detector_parameters()}
     assert set(specs) == options
     assert all(s.description and "bbme.Detector's" not in s.description for s in specs.values())
     assert specs["variant"].default == "" and specs["block_size"].default == 8
     names = [s.name for s in all_parameters()]
-    assert len(names) == len(set(names)) and {"path_width", "margin", "publish_cmd_vel", "transport"} <= set(names)
+    assert len(names) == len(set(names))
+    assert {"preset", "path_width", "margin", "fps", "publish_cmd_vel", "transport"} <= set(names)
 
 
 def test_twist_and_detections_from_a_record():
@@ -105,10 +106,11 @@ def test_twist_and_detections_from_a_record():
     assert (only.bbox.center.position.x, only.bbox.center.position.y, only.bbox.size_x, only.bbox.size_y) == \
         (30.0, 60.0, 40.0, 80.0)
     assert only.id == "obstacle1" and only.results[0].hypothesis.class_id == "obstacle" and array.header == "hdr"
-    tracked = dict(record, tracks=[{"track_id": 7, "box": {"x0": 0, "y0": 0, "x1": 4, "y1": 2}}])
-    array = fill_detections(Msg(header=None, detections=[]), "hdr", tracked, Detection2D=detection,
+    tracks = [{"id": 7, "x0": 0, "y0": 0, "x1": 4, "y1": 2, "confirmed": True},
+              {"id": 8, "x0": 0, "y0": 0, "x1": 9, "y1": 9, "confirmed": False}]
+    array = fill_detections(Msg(header=None, detections=[]), "hdr", dict(record, tracks=tracks), Detection2D=detection,
                             ObjectHypothesisWithPose=lambda: Msg(hypothesis=Msg(class_id="", score=0.0)))
-    assert [d.id for d in array.detections] == ["7"] and array.detections[0].bbox.size_x == 4.0
+    assert [d.id for d in array.detections] == ["track7"] and array.detections[0].bbox.size_x == 4.0
 
 
 # -- with ROS ----------------------------------------------------------------------

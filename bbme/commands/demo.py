@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         error(f"cannot create the output folder {out_dir}: {exc.strerror or exc}")
         return 1
-    detector = detector_or_error(args, maps=True)
+    detector = detector_or_error(args, maps=True, fps=DEMO_FPS)
     if isinstance(detector, int):
         return detector
     args.out = str(out_dir / "demo.mp4")

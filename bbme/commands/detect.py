@@ -48,7 +48,8 @@ from pathlib import Path
 from .. import render
 from ..backends import BackendUnavailableError
 from ..detector import Detector
-from ..records import frame_record, result_steering
+from ..presets import DEFAULT_PRESET, PRESETS
+from ..records import frame_record
 from ..sources.pacing import paced
 from ..steering import steer
 from ..video import (FrameSource, InputError, JsonLinesWriter, OutputError, check_output_path, open_source,
@@ -67,6 +68,9 @@ DEFAULT_FPS = 25.0
 def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of :class:`bbme.Detector` and of :func:`bbme.steer`."""
     group = parser.add_argument_group("detector")
+    group.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS),
+                       help="which stages run: 'default' (match confidence, ego-motion, tracking, steering with "
+                            f"hysteresis) or 'paper' (Kim & Do's rule exactly); {DEFAULT_PRESET!r} if not given")
     group.add_argument("--backend", default="auto",
                        help="backend name (see 'bbme backends'), or 'auto' for the fastest here (default)")
     group.add_argument("--variant", default=None, help="kernel variant (default: the backend's fastest)")
@@ -128,7 +132,7 @@ def error(message: str) -> None:
     print(f"bbme: {message}", file=sys.stderr, flush=True)
 
 
-_OPTION_NAMES = ("block_size", "search_range", "scale", "min_column_blocks", "path_width", "margin",
+_OPTION_NAMES = ("preset", "fps", "block_size", "search_range", "scale", "min_column_blocks", "path_width", "margin",
                  "backend", "variant")
 
 
@@ -142,13 +146,17 @@ def option_error(exc: Exception) -> None:
     error(message)
 
 
-def make_detector(args: argparse.Namespace, *, maps: bool) -> Detector:
-    """The detector the options ask for; a fallback warning is printed as one line."""
+def make_detector(args: argparse.Namespace, *, maps: bool, fps: float | None = None) -> Detector:
+    """The detector the options ask for; a fallback warning is printed as one line.
+
+    ``fps`` is the stream's frame rate where known, for times to contact in seconds.
+    """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        detector = Detector(block_size=args.block_size, search_range=args.search_range, scale=args.scale,
-                            min_column_blocks=args.min_column_blocks, backend=args.backend,
-                            variant=args.variant, maps=maps)
+        detector = Detector(preset=args.preset, block_size=args.block_size, search_range=args.search_range,
+                            scale=args.scale, min_column_blocks=args.min_column_blocks, backend=args.backend,
+                            variant=args.variant, maps=maps, fps=fps, path_width=args.path_width,
+                            margin=args.margin)
     for warning in caught:
         message = str(warning.message)
         error(f"warning: {message[len('bbme: '):] if message.startswith('bbme: ') else message}")
@@ -325,9 +333,9 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                     raise InputError(f"{input_name}: {exc}") from None
                 seconds = time.perf_counter() - tick
                 if result is not None:
-                    steering = result_steering(result, path_width=args.path_width, margin=args.margin)
+                    steering = result.steering
                     latency = time.perf_counter() - arrived
-                    record = frame_record(result, steering, stamp_ns=stamp_ns, seconds=seconds, latency_s=latency)
+                    record = frame_record(result, stamp_ns=stamp_ns, seconds=seconds, latency_s=latency)
                     outputs.write(frame, result, steering, record)
                     if live is not None:
                         live.publish(frame, result, steering, record)
@@ -375,10 +383,10 @@ def report_end(stats: Stats, detector: Detector, outputs: Outputs, *, elapsed: f
     stream.flush()
 
 
-def detector_or_error(args: argparse.Namespace, *, maps: bool) -> Detector | int:
+def detector_or_error(args: argparse.Namespace, *, maps: bool, fps: float | None = None) -> Detector | int:
     """The detector, or the exit status after printing why it cannot be made."""
     try:
-        return make_detector(args, maps=maps)
+        return make_detector(args, maps=maps, fps=fps)
     except (TypeError, ValueError) as exc:
         option_error(exc)
         return 2
@@ -417,7 +425,8 @@ def run(args: argparse.Namespace) -> int:
     except InputError as exc:
         error(str(exc))
         return 1
-    detector = detector_or_error(args, maps=bool(args.panels) or serve_at is not None)
+    detector = detector_or_error(args, maps=bool(args.panels) or serve_at is not None,
+                                 fps=args.fps if args.fps else source.fps)
     if isinstance(detector, int):
         source.close()
         return detector

@@ -40,12 +40,12 @@ def fill_twist(twist, steering: Steering, **speeds):
 
 
 def _boxes(record: dict):
-    """(id, x0, y0, x1, y1, score) per track where the detector tracks, else per obstacle."""
+    """(id, x0, y0, x1, y1, score) per confirmed track where the detector tracks, else per obstacle."""
     tracks = record.get("tracks") or []
     if tracks:
         for track in tracks:
-            box = track.get("box") or track
-            yield (str(track.get("track_id", "")), box["x0"], box["y0"], box["x1"], box["y1"], 1.0)
+            if track["confirmed"]:
+                yield (f"track{track['id']}", track["x0"], track["y0"], track["x1"], track["y1"], 1.0)
         return
     for i, box in enumerate(record["obstacles"]):
         yield (f"obstacle{i + 1}", box["x0"], box["y0"], box["x1"], box["y1"], 1.0)

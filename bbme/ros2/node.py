@@ -42,9 +42,8 @@ from std_msgs.msg import Float64, String
 
 from .. import render
 from ..detector import Detector
-from ..records import frame_record, result_steering
+from ..records import frame_record
 from ..sources.rosimage import ImageMessageError, bgr8_fields, message_to_bgr
-from ..steering import steer
 from .convert import fill_detections, fill_diagnostics, fill_twist, record_json
 from .params import TRANSPORTS, all_parameters, detector_parameters
 
@@ -115,13 +114,15 @@ class DetectorNode(Node):
         for name in ("forward_speed", "turn_forward_speed", "turn_speed"):
             if isinstance(values[name], bool) or not isinstance(values[name], (int, float)):
                 raise TypeError(f"{name} must be a number, got {type(values[name]).__name__} {values[name]!r}")
-        steer([], 1, path_width=values["path_width"], margin=values["margin"])  # validates both
+        if isinstance(values["fps"], bool) or not isinstance(values["fps"], (int, float)) or values["fps"] < 0:
+            raise ValueError(f"fps must be a number >= 0 (0: unknown), got {values['fps']!r}")
         return values
 
     def _make_detector(self) -> Detector:
         kwargs = {spec.name: self.options[spec.name] for spec in detector_parameters()}
         if "variant" in kwargs and kwargs["variant"] == "":
             kwargs["variant"] = None
+        kwargs["fps"] = float(self.options["fps"]) or None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             detector = Detector(**kwargs, maps=False)
@@ -151,9 +152,9 @@ class DetectorNode(Node):
         seconds = time.perf_counter() - tick
         if result is None:
             return
-        steering = result_steering(result, path_width=self.options["path_width"], margin=self.options["margin"])
+        steering = result.steering
         stamp = msg.header.stamp
-        record = frame_record(result, steering, stamp_ns=stamp.sec * 1_000_000_000 + stamp.nanosec, seconds=seconds)
+        record = frame_record(result, stamp_ns=stamp.sec * 1_000_000_000 + stamp.nanosec, seconds=seconds)
         self._publish(msg.header, frame, result, steering, record, received)
 
     def _publish(self, header, frame, result, steering, record: dict, received: float) -> None:

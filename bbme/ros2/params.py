@@ -18,8 +18,9 @@ __all__ = ["ParameterSpec", "detector_parameters", "NODE_PARAMETERS", "all_param
 
 #: Image transports the node subscribes with: raw ``image`` or ``image/compressed``.
 TRANSPORTS = ("raw", "compressed")
-#: Detector options the node sets itself rather than taking as parameters.
-_NOT_PARAMETERS = {"maps"}
+#: Detector options the node sets itself rather than taking as parameters (``fps`` is a node
+#: parameter of its own, since no ROS parameter holds ``None``).
+_NOT_PARAMETERS = {"maps", "fps"}
 
 
 @dataclass(frozen=True)
@@ -34,14 +35,15 @@ class ParameterSpec:
 def _descriptions(doc: str) -> dict[str, str]:
     """``name -> description`` from a NumPy-style docstring's Parameters section."""
     section = re.search(r"Parameters\n\s*-+\n(.*?)(?:\n\s*\n\s*[A-Z]\w+\n\s*-+\n|\Z)", doc or "", re.S)
-    out, name = {}, None
+    out, names = {}, []
     for line in (section.group(1) if section else "").splitlines():
-        entry = re.match(r"^\s{4}(\w+) : ", line)
+        entry = re.match(r"^\s{4}(\w+(?:, \w+)*) : ", line)
         if entry:
-            name = entry.group(1)
-            out[name] = ""
-        elif name and line.strip():
-            out[name] = (out[name] + " " + line.strip()).strip()
+            names = entry.group(1).split(", ")
+            out.update((name, "") for name in names)
+        elif names and line.strip():
+            for name in names:
+                out[name] = (out[name] + " " + line.strip()).strip()
     return out
 
 
@@ -65,8 +67,7 @@ def detector_parameters() -> list[ParameterSpec]:
 NODE_PARAMETERS = [
     ParameterSpec("transport", "raw", "'raw': subscribe to sensor_msgs/Image on 'image'; 'compressed': to "
                                       "sensor_msgs/CompressedImage on 'image/compressed'"),
-    ParameterSpec("path_width", 0.3, "fraction of the image width the robot needs to pass (bbme.steer)"),
-    ParameterSpec("margin", 0.0, "clearance added to each side of every obstacle, fraction of the width (bbme.steer)"),
+    ParameterSpec("fps", 0.0, "the camera's frame rate, for times to contact in seconds; 0: unknown (frames only)"),
     ParameterSpec("publish_annotated", False, "publish the annotated frame (sensor_msgs/Image) on 'annotated'"),
     ParameterSpec("publish_cmd_vel", False, "publish a geometry_msgs/Twist for each decision on 'cmd_vel'"),
     ParameterSpec("forward_speed", 0.2, "cmd_vel linear.x for 'straight', m/s"),
