@@ -27,6 +27,7 @@ FAMILIES: dict[str, str] = {
     "warp": "bbme.backends.warp:WarpBackend",
     "opencl": "bbme.backends.opencl:OpenCLBackend",
     "opencv-stereobm": "bbme.backends.stereobm:StereoBMBackend",
+    "opencv-dis": "bbme.backends.dis:DISBackend",
 }
 
 
