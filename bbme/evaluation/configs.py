@@ -1,0 +1,109 @@
+"""Named detector configurations: what the harness compares.
+
+A configuration is keyword arguments of :class:`bbme.Detector` plus a
+description. Users pass their own to :func:`bbme.evaluation.evaluate` as a
+mapping ``name -> keyword arguments`` (or :class:`Configuration`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+from ..steering import steer
+
+__all__ = ["Configuration", "CONFIGURATIONS", "DEFAULT_SELECTION", "resolve_configurations", "with_backend",
+           "decide"]
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """A detector configuration: ``bbme.Detector(**detector)``."""
+
+    name: str
+    detector: Mapping = field(default_factory=dict)
+    description: str = ""
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "detector": dict(self.detector), "description": self.description}
+
+
+def _named(name: str, detector: dict, description: str) -> tuple[str, Configuration]:
+    return name, Configuration(name, MappingProxyType(detector), description)
+
+
+#: The named configurations.
+CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
+    _named("paper", {"preset": "paper"},
+           "Kim & Do's rule on the bit-exact block search (the fastest kernel backend here)"),
+    _named("dis-paper", {"preset": "paper", "backend": "opencv-dis"},
+           "OpenCV's DIS optical flow (ultrafast) feeding the paper's rule: the baseline to beat"),
+    _named("default", {}, "bbme.Detector()'s defaults"),
+)))
+
+#: What ``bbme evaluate`` runs when no ``--config`` is given.
+DEFAULT_SELECTION = ("paper", "dis-paper")
+
+
+def resolve_configurations(configurations) -> dict[str, Configuration]:
+    """Turn the ``configurations`` argument of :func:`~bbme.evaluation.evaluate` into ``name -> Configuration``.
+
+    Accepted: one name, a sequence of names (of :data:`CONFIGURATIONS`) or
+    :class:`Configuration` objects, or a mapping ``name -> keyword arguments
+    of bbme.Detector`` (or ``name -> Configuration``).
+    """
+    if isinstance(configurations, str):
+        configurations = [configurations]
+    if isinstance(configurations, Mapping):
+        out = {}
+        for name, value in configurations.items():
+            if not isinstance(name, str) or not name:
+                raise TypeError(f"configuration names must be non-empty strings, got {name!r}")
+            if isinstance(value, Configuration):
+                out[name] = Configuration(name, value.detector, value.description)
+            elif isinstance(value, Mapping):
+                out[name] = Configuration(name, dict(value), "")
+            else:
+                raise TypeError(f"configurations[{name!r}] must be a mapping of bbme.Detector keyword arguments "
+                                f"or a Configuration, got {type(value).__name__} {value!r}")
+    elif hasattr(configurations, "__iter__"):
+        out = {}
+        for item in configurations:
+            if isinstance(item, Configuration):
+                config = item
+            elif isinstance(item, str):
+                if item not in CONFIGURATIONS:
+                    raise ValueError(f"configuration must be one of {sorted(CONFIGURATIONS)}, got {item!r}")
+                config = CONFIGURATIONS[item]
+            else:
+                raise TypeError(f"configurations must hold names or Configuration objects, "
+                                f"got {type(item).__name__} {item!r}")
+            if config.name in out:
+                raise ValueError(f"configuration {config.name!r} is named twice")
+            out[config.name] = config
+    else:
+        raise TypeError(f"configurations must be a name, a sequence of names or a mapping, "
+                        f"got {type(configurations).__name__} {configurations!r}")
+    if not out:
+        raise ValueError("configurations must name at least one configuration, got none")
+    return out
+
+
+def with_backend(configurations: Mapping[str, Configuration], backend: str | None) -> dict[str, Configuration]:
+    """Each configuration that names no backend, with ``backend`` (those that name one keep it)."""
+    if backend is None:
+        return dict(configurations)
+    return {name: c if "backend" in c.detector else Configuration(name, {**c.detector, "backend": backend},
+                                                                   c.description)
+            for name, c in configurations.items()}
+
+
+def decide(result, *, path_width: float, margin: float) -> str:
+    """A configuration's steering decision for one frame's result, as a string.
+
+    The detector's own (possibly smoothed) steering where its results carry
+    one, else :func:`bbme.steer` of the result.
+    """
+    steering = getattr(result, "steering", None) or steer(result, path_width=path_width, margin=margin)
+    return str(steering.decision.value if hasattr(steering.decision, "value") else steering.decision)
