@@ -6,3 +6,9 @@ the moving objects in each frame. Sequences come from the scene generator
 (:mod:`bbme.evaluation.groundtruth`); the harness runs detector
 configurations over them and scores what they report.
 """
+
+from .configs import CONFIGURATIONS, Configuration
+from .recordings import load_sequence, write_mot
+from .runner import Evaluation, evaluate
+
+__all__ = ["evaluate", "Evaluation", "CONFIGURATIONS", "Configuration", "load_sequence", "write_mot"]

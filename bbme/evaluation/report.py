@@ -1,0 +1,106 @@
+"""Tables of an :class:`~bbme.evaluation.runner.Evaluation`: for the terminal and as Markdown."""
+
+from __future__ import annotations
+
+from tabulate import tabulate
+
+__all__ = ["COLUMNS", "overall_table", "sequence_table", "group_table", "markdown"]
+
+#: (header, metric key, format) of every numeric column.
+COLUMNS = (
+    ("recall", "recall", "rate"),
+    ("precision", "precision", "rate"),
+    ("false alarms", "false_alarm_rate", "rate"),
+    ("top-1", "top1_hit_rate", "rate"),
+    ("centre err %W", "centre_error_fraction", "percent"),
+    ("steer agree", "steering_agreement", "rate"),
+    ("changes/s", "changes_per_s", "rate"),
+    ("spurious/s", "spurious_changes_per_s", "rate"),
+    ("delay fr", "delay_frames_mean", "one"),
+    ("missed", "missed_tracks", "count"),
+    ("fps", "fps", "fps"),
+)
+
+_MISSING = "-"
+
+
+def _format(value, kind: str) -> str:
+    if value is None:
+        return _MISSING
+    if kind == "rate":
+        return f"{value:.2f}"
+    if kind == "percent":
+        return f"{100 * value:.1f}"
+    if kind == "one":
+        return f"{value:.1f}"
+    if kind == "fps":
+        return f"{value:.0f}" if value >= 100 else f"{value:.1f}"
+    return str(value)
+
+
+def _cells(metrics: dict) -> list[str]:
+    return [_format(metrics.get(key), kind) for _, key, kind in COLUMNS]
+
+
+def _headers(*first: str) -> list[str]:
+    return [*first, *(header for header, _, _ in COLUMNS)]
+
+
+def overall_table(evaluation, *, pooled: bool = False, tablefmt: str = "simple") -> str:
+    """One row per configuration: the mean over sequences (or, with ``pooled``, over all frames)."""
+    which = "pooled" if pooled else "mean"
+    rows = [[name, entry[which]["sequences"], *_cells(entry[which])] for name, entry in evaluation.overall.items()]
+    return tabulate(rows, headers=_headers("configuration", "seqs"), tablefmt=tablefmt, disable_numparse=True)
+
+
+def group_table(evaluation, group: str, *, tablefmt: str = "simple") -> str:
+    """One row per configuration and value of ``group`` (``"by_kind"`` or ``"by_camera"``), means over sequences."""
+    rows = []
+    for name, entry in evaluation.overall.items():
+        for value, summary in entry[group].items():
+            rows.append([name, value or _MISSING, summary["mean"]["sequences"], *_cells(summary["mean"])])
+    label = "kind" if group == "by_kind" else "camera"
+    return tabulate(rows, headers=_headers("configuration", label, "seqs"), tablefmt=tablefmt,
+                    disable_numparse=True)
+
+
+def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
+    """One row per sequence and configuration."""
+    rows = []
+    for run in sorted(evaluation.runs, key=lambda r: (list(evaluation.sequences).index(r.sequence),
+                                                        list(evaluation.configurations).index(r.configuration))):
+        seq = evaluation.sequences[run.sequence]
+        rows.append([run.sequence, seq["kind"], seq["camera"] or _MISSING, run.configuration, *_cells(run.metrics)])
+    return tabulate(rows, headers=_headers("sequence", "kind", "camera", "configuration"), tablefmt=tablefmt,
+                    disable_numparse=True)
+
+
+def _configurations(evaluation) -> str:
+    rows = [[name, c["description"], ", ".join(f"{k}={v!r}" for k, v in c["detector"].items()) or "(none)",
+             ", ".join(sorted({f"{r.backend} ({r.variant})" for r in evaluation.runs if r.configuration == name}))]
+            for name, c in evaluation.configurations.items()]
+    return tabulate(rows, headers=["configuration", "what", "bbme.Detector arguments", "ran on"],
+                    tablefmt="github", disable_numparse=True)
+
+
+def markdown(evaluation, *, per_sequence: bool = True) -> str:
+    """A Markdown report: configurations, overall means and pooled numbers, groups, and per-sequence rows."""
+    s = evaluation.settings
+    parts = [
+        "# Evaluation",
+        "",
+        f"{len(evaluation.sequences)} sequences, {len(evaluation.configurations)} configurations; a match needs a "
+        f"horizontal IoU of at least {s['min_iou']:g}; steering with path width {s['path_width']:g} and margin "
+        f"{s['margin']:g}. Definitions: docs/EVALUATION.md. '{_MISSING}': undefined (a zero denominator). "
+        f"'centre err %W': the centre column's error as a percentage of the image width; 'delay fr': frames "
+        f"from a track's first frame to its first match; 'missed': tracks never matched.",
+        "",
+        "## Configurations", "", _configurations(evaluation), "",
+        "## Overall (mean over sequences, each counting once)", "", overall_table(evaluation, tablefmt="github"), "",
+        "## Overall (pooled over all frames)", "", overall_table(evaluation, pooled=True, tablefmt="github"), "",
+        "## By kind", "", group_table(evaluation, "by_kind", tablefmt="github"), "",
+        "## By camera motion", "", group_table(evaluation, "by_camera", tablefmt="github"), "",
+    ]
+    if per_sequence:
+        parts += ["## Per sequence", "", sequence_table(evaluation, tablefmt="github"), ""]
+    return "\n".join(parts)
