@@ -232,3 +232,12 @@ def test_unknown_layout_says_what_was_looked_for(tmp_path):
         load_sequence(tmp_path / "plain")
     with pytest.raises(GroundTruthError, match="no such file or folder"):
         load_sequence(tmp_path / "absent")
+
+
+def test_a_cvat_class_list_in_labels_txt_is_recognised(tmp_path):
+    # CVAT's MOT export writes class names to gt/labels.txt, and class ids that index them.
+    folder = write_mot(clip_sequence("cvat", frames=4, height=64, width=96, labels=()), tmp_path / "cvat")
+    write(folder / "gt" / "labels.txt", "cat\ndog\nperson\n")
+    write(folder / "gt" / "gt.txt", "".join(f"{f},1,{10 + 8 * f},11,20,30,1,3,1\n" for f in range(1, 5)))
+    loaded = load_sequence(folder)
+    assert [b.label for i in range(4) for b in loaded.boxes(i)] == ["crossing"] * 4  # derived, class 3 kept

@@ -21,7 +21,7 @@ import numpy as np
 from .sequence import LABELS, TruthBox
 
 __all__ = [
-    "GroundTruthError", "MOT_KEPT_CLASSES", "read_mot_gt", "read_labels", "with_labels",
+    "GroundTruthError", "MOT_KEPT_CLASSES", "read_mot_gt", "is_class_list", "read_labels", "with_labels",
     "read_otb_gt", "mask_to_box", "read_davis_masks", "MASK_MIN_FRACTION",
 ]
 
@@ -100,8 +100,8 @@ def _check_frame(frame: int, frame_count, where: str, first: int = 1) -> None:
 _MOT_FIELDS = ("frame", "id", "bb_left", "bb_top", "bb_width", "bb_height", "conf", "class", "visibility")
 
 
-def read_mot_gt(path, *, frame_count: int | None = None,
-                frame_size: tuple[int, int] | None = None) -> dict[int, list[TruthBox]]:
+def read_mot_gt(path, *, frame_count: int | None = None, frame_size: tuple[int, int] | None = None,
+                kept_classes=MOT_KEPT_CLASSES) -> dict[int, list[TruthBox]]:
     """Read a MOTChallenge ``gt.txt``.
 
     One box per line: ``frame,id,bb_left,bb_top,bb_width,bb_height[,conf,class,visibility,...]``,
@@ -117,6 +117,9 @@ def read_mot_gt(path, *, frame_count: int | None = None,
         Frames of the sequence; a box on a later frame is an error.
     frame_size : (height, width) or None
         Boxes are clipped to the frame; a box wholly outside it is dropped.
+    kept_classes : set of int or None
+        The classes kept; None keeps every class (for ids that index a
+        class list of the tool that wrote the file, see :func:`is_class_list`).
 
     Returns
     -------
@@ -143,7 +146,7 @@ def read_mot_gt(path, *, frame_count: int | None = None,
         seen.add((frame, track))
         if len(values) > 6 and values[6] == 0:
             continue  # conf 0: MOTChallenge's "ignore" rows
-        if len(values) > 7 and _integer(values[7], where, "class") not in MOT_KEPT_CLASSES:
+        if len(values) > 7 and kept_classes is not None and _integer(values[7], where, "class") not in kept_classes:
             continue
         if len(values) > 8 and values[8] <= 0:
             continue  # wholly occluded
@@ -151,6 +154,16 @@ def read_mot_gt(path, *, frame_count: int | None = None,
         if box is not None:
             truth.setdefault(frame - 1, []).append(TruthBox(track, *box))
     return truth
+
+
+def is_class_list(path) -> bool:
+    """True when ``path`` lists class names, one per line, as CVAT's MOT export writes ``gt/labels.txt``.
+
+    Such a file names the classes that ``gt.txt``'s class ids index; it holds
+    no motion labels.
+    """
+    lines = [line for _, line in _lines(path)]
+    return bool(lines) and all("," not in line for line in lines)
 
 
 def read_labels(path, *, frame_count: int | None = None) -> dict:

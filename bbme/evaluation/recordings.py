@@ -29,8 +29,8 @@ from pathlib import Path
 import cv2
 
 from ..video import ImageFolderSource, InputError, open_source
-from .groundtruth import (GroundTruthError, read_davis_masks, read_labels, read_mot_gt, read_otb_gt,
-                          with_labels)
+from .groundtruth import (MOT_KEPT_CLASSES, GroundTruthError, is_class_list, read_davis_masks, read_labels,
+                          read_mot_gt, read_otb_gt, with_labels)
 from .labels import derive_labels
 from .sequence import Sequence
 
@@ -159,13 +159,18 @@ def load_mot(folder, *, name: str | None = None, fps: float | None = None, kind:
     seqinfo = _seqinfo(folder)
     frames = _mot_frames(folder, seqinfo)
 
+    labels = _first_existing(folder / "gt" / "labels.txt", folder / "labels.txt")
+    kept_classes = MOT_KEPT_CLASSES
+    if labels is not None and is_class_list(labels):
+        # CVAT's MOT export: class ids index this list of names, not MOTChallenge's classes.
+        labels, kept_classes = None, None
+
     def truth(count, size):
         if "seqLength" in seqinfo and int(seqinfo["seqLength"]) != count:
             raise GroundTruthError(f"{folder / 'seqinfo.ini'}: seqLength is {int(seqinfo['seqLength'])} "
                                    f"but {frames} holds {count} frames")
-        return read_mot_gt(gt, frame_count=count, frame_size=size)
+        return read_mot_gt(gt, frame_count=count, frame_size=size, kept_classes=kept_classes)
 
-    labels = _first_existing(folder / "gt" / "labels.txt", folder / "labels.txt")
     return _sequence(name or seqinfo.get("name") or folder.name, frames, truth, labels=labels, fps=fps,
                      declared_fps=seqinfo.get("frameRate"), kind=kind, camera=camera,
                      info={"format": "MOTChallenge", "truth": str(gt), **(info or {})})
