@@ -115,3 +115,15 @@ def test_default_run_is_the_small_generated_suite(folders):
 def test_list():
     done = bbme_evaluate("--list")
     assert done.returncode == 0 and "dis-paper" in done.stdout and "Crossing" in done.stdout
+
+
+def test_the_real_clips_of_the_data_folder(shared_data, tmp_path):
+    out = tmp_path / "real.json"
+    done = bbme_evaluate("--data", shared_data, "--max-frames", "3", "--config", "paper", "--no-progress",
+                         "--json", out)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(out.read_text())
+    assert list(data["sequences"]) == ["lucia", "hike", "rollerblade", "scooter-black", "dance-jump", "car-shadow",
+                                       "dog", "Crossing"]
+    assert all(len(r["records"]) == 2 for r in data["runs"])
+    assert set(data["overall"]["paper"]["by_kind"]) == {"real"}
