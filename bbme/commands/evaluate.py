@@ -70,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--markdown", metavar="FILE", help="the tables as Markdown")
     group.add_argument("--timelines", metavar="DIR", help="one timeline PNG per sequence (timeline-NAME.png)")
     group.add_argument("--per-sequence", action="store_true", help="also print one row per sequence")
-    group.add_argument("--no-progress", action="store_true", help="never show the progress bar")
+    group.add_argument("--no-progress", action="store_true",
+                       help="never show the progress bar (shown only on a terminal otherwise)")
 
 
 class _Failure(Exception):
@@ -133,7 +134,8 @@ def _check_outputs(args) -> None:
 
 def _check_not_inputs(args, sequences) -> None:
     """No output may be an input: a truth file, a video, or (for timelines) inside an image folder."""
-    inputs = [Path(s.info[key]).resolve() for s in sequences for key in ("frames", "truth") if key in s.info]
+    inputs = [Path(s.info[key]).resolve() for s in sequences for key in ("frames_path", "truth_path")
+              if isinstance(s.info.get(key), str)]
     for option, path in _output_paths(args):
         target = path.resolve()
         for source in inputs:
@@ -218,7 +220,7 @@ def _run(args) -> int:
     configurations = with_backend(resolve_configurations(args.config or DEFAULT_SELECTION), args.backend)
     try:
         evaluation = evaluate(configurations, sequences, path_width=args.path_width, margin=args.margin,
-                              progress=not args.no_progress)
+                              progress=not args.no_progress and sys.stderr.isatty())
     except BackendUnavailableError as exc:
         raise _Failure(str(exc), 1) from None
     except (GroundTruthError, InputError) as exc:

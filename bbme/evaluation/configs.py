@@ -106,4 +106,4 @@ def decide(result, *, path_width: float, margin: float) -> str:
     one, else :func:`bbme.steer` of the result.
     """
     steering = getattr(result, "steering", None) or steer(result, path_width=path_width, margin=margin)
-    return str(steering.decision.value if hasattr(steering.decision, "value") else steering.decision)
+    return str(steering.decision)  # bbme.Decision is a str enum whose str() is its value

@@ -144,7 +144,7 @@ def _sequence(name, frames: Path, truth_reader, *, labels, fps, declared_fps, ki
     fps = _choose_fps(fps, declared_fps or source_fps, str(frames))
     truth = truth_reader(count, size)
     truth, labels_from = _labelled(truth, labels, fps=fps, frame_width=size[1])
-    info = {**info, "frames": str(frames), "labels": labels_from, "width": size[1], "height": size[0]}
+    info = {**info, "frames_path": str(frames), "labels": labels_from, "width": size[1], "height": size[0]}
     return Sequence(name=name, frames=_frames(os.fspath(frames)), frame_count=count, fps=fps, truth=truth,
                     kind=kind, camera=camera, info=info)
 
@@ -173,7 +173,7 @@ def load_mot(folder, *, name: str | None = None, fps: float | None = None, kind:
 
     return _sequence(name or seqinfo.get("name") or folder.name, frames, truth, labels=labels, fps=fps,
                      declared_fps=seqinfo.get("frameRate"), kind=kind, camera=camera,
-                     info={"format": "MOTChallenge", "truth": str(gt), **(info or {})})
+                     info={"format": "MOTChallenge", "truth_path": str(gt), **(info or {})})
 
 
 def _beside(path: Path, suffix: str) -> Path:
@@ -191,7 +191,7 @@ def load_beside(path, *, name: str | None = None, fps: float | None = None, kind
     stem = path.name if path.is_dir() else path.stem
     return _sequence(name or stem, path, lambda count, size: read_mot_gt(gt, frame_count=count, frame_size=size),
                      labels=labels, fps=fps, declared_fps=None, kind=kind, camera=camera,
-                     info={"format": "MOTChallenge", "truth": str(gt), **(info or {})})
+                     info={"format": "MOTChallenge", "truth_path": str(gt), **(info or {})})
 
 
 def load_otb(folder, *, name: str | None = None, fps: float | None = None, label: str = "",
@@ -209,7 +209,7 @@ def load_otb(folder, *, name: str | None = None, fps: float | None = None, label
 
     return _sequence(name or folder.name, folder / "img", truth, labels="given" if label else None, fps=fps,
                      declared_fps=None, kind=kind, camera=camera,
-                     info={"format": "OTB", "truth": str(gt), **(info or {})})
+                     info={"format": "OTB", "truth_path": str(gt), **(info or {})})
 
 
 def load_davis(root, sequence: str, *, resolution: str = "480p", fps: float = 24.0, label: str = "",
@@ -231,7 +231,7 @@ def load_davis(root, sequence: str, *, resolution: str = "480p", fps: float = 24
         return read_davis_masks(masks, frame_count=count, frame_size=size, label=label)
 
     return _sequence(sequence, frames, truth, labels="given" if label else None, fps=fps, declared_fps=None,
-                     kind=kind, camera=camera, info={"format": "DAVIS", "truth": str(masks), **(info or {})})
+                     kind=kind, camera=camera, info={"format": "DAVIS", "truth_path": str(masks), **(info or {})})
 
 
 def _davis_root(path: Path) -> Path | None:
