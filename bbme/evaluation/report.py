@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from tabulate import tabulate
 
-__all__ = ["COLUMNS", "overall_table", "sequence_table", "group_table", "markdown"]
+from .metrics import LABEL_NAMES
+
+__all__ = ["COLUMNS", "overall_table", "sequence_table", "group_table", "label_table", "markdown"]
 
 #: (header, metric key, format) of every numeric column.
 COLUMNS = (
@@ -64,6 +66,14 @@ def group_table(evaluation, group: str, *, tablefmt: str = "simple") -> str:
                     disable_numparse=True)
 
 
+def label_table(evaluation, *, tablefmt: str = "simple") -> str:
+    """One row per configuration: recall of the true boxes of each motion label, means over sequences."""
+    names = list(LABEL_NAMES.values())
+    rows = [[name, *(_format(entry["mean"]["recall_by_label"][label], "rate") for label in names)]
+            for name, entry in evaluation.overall.items()]
+    return tabulate(rows, headers=["configuration", *names], tablefmt=tablefmt, disable_numparse=True)
+
+
 def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
     """One row per sequence and configuration."""
     rows = []
@@ -98,6 +108,7 @@ def markdown(evaluation, *, per_sequence: bool = True) -> str:
         "## Configurations", "", _configurations(evaluation), "",
         "## Overall (mean over sequences, each counting once)", "", overall_table(evaluation, tablefmt="github"), "",
         "## Overall (pooled over all frames)", "", overall_table(evaluation, pooled=True, tablefmt="github"), "",
+        "## Recall by motion label (mean over sequences)", "", label_table(evaluation, tablefmt="github"), "",
         "## By kind", "", group_table(evaluation, "by_kind", tablefmt="github"), "",
         "## By camera motion", "", group_table(evaluation, "by_camera", tablefmt="github"), "",
     ]
