@@ -67,8 +67,8 @@ def test_mot_duplicate_box_and_missing_file(tmp_path):
 
 
 def test_labels_per_track_and_per_frame(tmp_path):
-    path = write(tmp_path / "labels.txt", "# id,label\n1,approaching\n2, crossing\n3,2,receding\n")
-    assert read_labels(path) == {1: "approaching", 2: "crossing", (2, 2): "receding"}
+    path = write(tmp_path / "labels.txt", "# id,label\n1,approaching\n2, crossing\n3,2,receding\n4,2,\n")
+    assert read_labels(path) == {1: "approaching", 2: "crossing", (2, 2): "receding", (3, 2): ""}
 
 
 @pytest.mark.parametrize("text, message", [
@@ -241,3 +241,12 @@ def test_a_cvat_class_list_in_labels_txt_is_recognised(tmp_path):
     write(folder / "gt" / "gt.txt", "".join(f"{f},1,{10 + 8 * f},11,20,30,1,3,1\n" for f in range(1, 5)))
     loaded = load_sequence(folder)
     assert [b.label for i in range(4) for b in loaded.boxes(i)] == ["crossing"] * 4  # derived, class 3 kept
+
+
+def test_per_box_labels_in_the_folder_s_labels_txt(tmp_path):
+    folder = write_mot(clip_sequence("per-box", frames=3, height=64, width=96, labels=()), tmp_path / "per-box")
+    write(folder / "gt" / "gt.txt", "1,1,11,11,20,30,1,1,1\n2,1,13,11,20,30,1,1,1\n3,1,15,11,20,30,1,1,1\n")
+    write(folder / "labels.txt", "1,1,crossing\n2,1,approaching\n3,1,\n")
+    loaded = load_sequence(folder)
+    assert [loaded.boxes(i)[0].label for i in range(3)] == ["crossing", "approaching", ""]
+    assert loaded.info["labels"] == str(folder / "labels.txt")

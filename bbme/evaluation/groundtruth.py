@@ -169,15 +169,16 @@ def is_class_list(path) -> bool:
 def read_labels(path, *, frame_count: int | None = None) -> dict:
     """Read motion labels: ``id,label`` lines (a whole track) and ``frame,id,label`` lines (one box).
 
-    ``label`` is one of the non-empty :data:`LABELS`; frames count from 1. A
-    ``frame,id,label`` line overrides its track's ``id,label`` in that frame.
+    ``label`` is one of :data:`LABELS`, empty for "unlabelled"; frames count
+    from 1. A ``frame,id,label`` line overrides its track's ``id,label`` in
+    that frame.
 
     Returns
     -------
     dict
         ``track_id -> label`` and ``(frame index (0-based), track_id) -> label``.
     """
-    known = tuple(label for label in LABELS if label)
+    known = tuple(label for label in LABELS if label)  # named in messages; "" is accepted too
     labels: dict = {}
     for number, line in _lines(path):
         where = _where(path, number)
@@ -189,7 +190,7 @@ def read_labels(path, *, frame_count: int | None = None) -> dict:
         if len(ids) == 2:
             _check_frame(ids[0], frame_count, where)
         key = ids[0] if len(ids) == 1 else (ids[0] - 1, ids[1])
-        if fields[-1] not in known:
+        if fields[-1] not in LABELS:
             raise GroundTruthError(f"{where}: label must be one of {known}, got {fields[-1]!r}")
         if key in labels:
             raise GroundTruthError(f"{where}: a second label for " +
