@@ -53,7 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--generated", choices=SUITES, help="a generated suite (default: small, when nothing else runs)")
     group.add_argument("--seed", type=int, default=0, help="seed of the generated suite (0)")
     group.add_argument("--data", metavar="DIR",
-                       help=f"the folder of annotated real clips (default: ${DATA_ENVIRONMENT}); runs them")
+                       help=f"the folder of annotated real clips: naming it runs them (--all uses "
+                            f"${DATA_ENVIRONMENT} when --data is not given)")
     group.add_argument("--all", action="store_true",
                        help="everything: the standard generated suite and every real clip of the data folder")
     group.add_argument("--max-frames", type=int, metavar="N", help="only the first N frames of each sequence")

@@ -285,7 +285,7 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
                 runs.append(_run_one(config, sequence, path_width=path_width, margin=margin, min_iou=min_iou,
                                      bar=bar))
     return Evaluation(
-        configurations={name: c.as_dict() for name, c in configs.items()},
+        configurations={name: _json_ready(c.as_dict()) for name, c in configs.items()},
         sequences={s.name: {"kind": s.kind, "camera": s.camera, "fps": s.fps, "frame_count": s.frame_count,
                             "info": _json_ready(s.info)} for s in sequences},
         runs=runs,
