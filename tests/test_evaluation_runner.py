@@ -12,6 +12,7 @@ from bbme.evaluation import Evaluation, evaluate
 from bbme.evaluation.configs import CONFIGURATIONS, Configuration, resolve_configurations, with_backend
 from bbme.evaluation.runner import first_frames
 from bbme.evaluation.sequence import Sequence
+from bbme.video import InputError
 
 from evaluation_helpers import clip_sequence, empty_sequence
 
@@ -119,8 +120,16 @@ def test_bad_input_fails_before_any_work(sequences):
 def test_a_sequence_delivering_fewer_frames_than_announced_is_an_error(sequences):
     short = sequences[2]
     liar = Sequence("liar", frames=short.frames, frame_count=short.frame_count + 2, fps=24.0, truth={})
-    with pytest.raises(ValueError, match="announces 10 frames but delivered 8"):
+    with pytest.raises(InputError, match="announces 10 frames but delivered 8"):
         evaluate({"ref": {"backend": "numpy"}}, [liar], progress=False)
+
+
+def test_a_frame_of_another_size_names_the_sequence_and_frame(sequences):
+    frames = list(sequences[2].frames())
+    frames[3] = frames[3][:64]
+    odd = Sequence("odd", frames=lambda: iter(frames), frame_count=len(frames), fps=24.0, truth={})
+    with pytest.raises(InputError, match=r"sequence 'odd', frame 3: frame must keep the stream's shape"):
+        evaluate({"ref": {"backend": "numpy"}}, [odd], progress=False)
 
 
 def test_first_frames(sequences):

@@ -22,6 +22,7 @@ from .. import __version__
 from ..detector import Detector
 from ..result import Obstacle
 from ..steering import steer
+from ..video import InputError
 from .configs import Configuration, decide, resolve_configurations
 from .metrics import MIN_IOU, Counts, FrameRecord, count, mean_of, rates
 from .sequence import Sequence, TruthBox
@@ -184,6 +185,13 @@ def _detector(config: Configuration) -> Detector:
         raise type(exc)(f"configuration {config.name!r}: {exc}") from None
 
 
+def _process(detector: Detector, frame, sequence: Sequence, index: int):
+    try:
+        return detector.process(frame)
+    except (TypeError, ValueError) as exc:  # a frame of another size, or too small for one block
+        raise InputError(f"sequence {sequence.name!r}, frame {index}: {exc}") from None
+
+
 def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, margin: float, min_iou: float,
              bar) -> Run:
     detector = _detector(config)
@@ -198,13 +206,13 @@ def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, ma
             if index == 0:
                 width = int(frame.shape[1])
                 # Kernels compile or load on their first launch; keep that out of every frame's time.
-                detector.process(frame)
-                detector.process(frame)
+                _process(detector, frame, sequence, index)
+                _process(detector, frame, sequence, index)
                 detector.reset()
-                detector.process(frame)
+                _process(detector, frame, sequence, index)
                 continue
             tick = time.perf_counter()
-            result = detector.process(frame)
+            result = _process(detector, frame, sequence, index)
             seconds = time.perf_counter() - tick
             truth = tuple(sequence.boxes(index))
             records.append(FrameRecord(
@@ -218,7 +226,7 @@ def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, ma
         backend, variant = detector.backend, detector.variant
         detector.reset()
     if delivered != sequence.frame_count:
-        raise ValueError(f"sequence {sequence.name!r} announces {sequence.frame_count} frames "
+        raise InputError(f"sequence {sequence.name!r} announces {sequence.frame_count} frames "
                          f"but delivered {delivered}")
     counts = count(records, fps=sequence.fps, frame_width=width, min_iou=min_iou)
     return Run(configuration=config.name, sequence=sequence.name, backend=backend, variant=variant,
@@ -268,6 +276,14 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
     Returns
     -------
     Evaluation
+
+    Raises
+    ------
+    TypeError, ValueError
+        Bad arguments or configurations, before any frame is processed.
+    bbme.video.InputError
+        A sequence whose frames cannot be processed (a frame of another
+        size) or that delivers another number of frames than it announces.
     """
     configs = resolve_configurations(configurations)
     sequences = _check_sequences(sequences)
