@@ -127,3 +127,19 @@ def test_the_real_clips_of_the_data_folder(shared_data, tmp_path):
                                        "dog", "Crossing"]
     assert all(len(r["records"]) == 2 for r in data["runs"])
     assert set(data["overall"]["paper"]["by_kind"]) == {"real"}
+
+
+def test_a_data_folder_with_some_clips_runs_those_and_says_so(shared_data, tmp_path):
+    data = tmp_path / "data"
+    (data / "opentracker").mkdir(parents=True)
+    (data / "opentracker" / "Crossing").symlink_to(shared_data / "opentracker" / "Crossing")
+    done = bbme_evaluate("--data", data, "--max-frames", "3", "--config", "paper", "--no-progress",
+                         "--per-sequence")
+    assert done.returncode == 0, done.stderr
+    notes = [line for line in done.stderr.splitlines() if not line.startswith("bbme: warning:")]
+    assert len(notes) == 1 and "lacks 7 of the real clips" in notes[0] and "running the 1 it holds" in notes[0]
+    assert sum(line.startswith("Crossing") for line in done.stdout.splitlines()) == 1
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    done = bbme_evaluate("--data", empty, "--no-progress")
+    assert done.returncode == 1 and "nothing to evaluate" in done.stderr.splitlines()[-1]

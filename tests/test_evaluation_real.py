@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from bbme.evaluation import evaluate
-from bbme.evaluation.real import CATALOGUE, data_folder, real_sequences
+from bbme.evaluation.real import CATALOGUE, data_folder, present_clips, real_sequences
 from bbme.evaluation.runner import first_frames
 from bbme.evaluation.sequence import TruthBox
 
@@ -29,7 +29,7 @@ def test_the_whole_catalogue_is_there(shared_data):
     sequences = real_sequences(shared_data)
     assert {s.name: s.frame_count for s in sequences} == FRAMES
     assert all(s.kind == "real" and all(len(s.boxes(i)) == 1 for i in range(s.frame_count)) for s in sequences)
-    assert [c.name for c in CATALOGUE] == list(FRAMES)
+    assert [c.name for c in CATALOGUE] == list(FRAMES) == present_clips(shared_data)
 
 
 @pytest.mark.filterwarnings("ignore:bbme. backend='auto' found no GPU:RuntimeWarning")
@@ -49,5 +49,6 @@ def test_data_folder_from_the_option_then_the_environment(tmp_path, monkeypatch)
     monkeypatch.setenv("BBME_DATA", str(tmp_path / "absent"))
     with pytest.raises(ValueError, match="BBME_DATA must name a folder"):
         data_folder()
+    assert present_clips(tmp_path) == []
     with pytest.raises(ValueError, match="names must be clips of the catalogue"):
         real_sequences(tmp_path, names=["nope"])

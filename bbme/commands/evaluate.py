@@ -29,7 +29,7 @@ from ..backends import BackendUnavailableError
 from ..evaluation import report
 from ..evaluation.configs import CONFIGURATIONS, DEFAULT_SELECTION, resolve_configurations, with_backend
 from ..evaluation.groundtruth import GroundTruthError
-from ..evaluation.real import CATALOGUE, DATA_ENVIRONMENT, data_folder, real_sequences
+from ..evaluation.real import CATALOGUE, DATA_ENVIRONMENT, data_folder, present_clips, real_sequences
 from ..evaluation.recordings import load_sequence
 from ..evaluation.runner import evaluate, first_frames
 from ..evaluation.timeline import write_timelines
@@ -175,10 +175,17 @@ def _sequences(args) -> list:
         if data is None:
             error(f"no data folder (--data DIR or ${DATA_ENVIRONMENT}): --all runs the generated suite only")
         else:
+            present = present_clips(data)
+            absent = [clip.name for clip in CATALOGUE if clip.name not in present]
+            if absent:
+                error(f"the data folder {data} lacks {len(absent)} of the real clips ({', '.join(absent)}); "
+                      f"running the {len(present)} it holds")
             try:
-                sequences.extend(real_sequences(data))
+                sequences.extend(real_sequences(data, names=present))
             except (GroundTruthError, InputError) as exc:
                 raise _Failure(str(exc), 1) from None
+    if not sequences:
+        raise _Failure("nothing to evaluate: no SEQUENCE, generated suite or real clip", 1)
     if args.max_frames is not None:
         sequences = [first_frames(s, args.max_frames) for s in sequences]
     names = [s.name for s in sequences]

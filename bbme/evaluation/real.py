@@ -23,7 +23,7 @@ from .groundtruth import GroundTruthError
 from .recordings import load_davis, load_otb
 from .sequence import Sequence
 
-__all__ = ["RealClip", "CATALOGUE", "DATA_ENVIRONMENT", "data_folder", "real_sequences"]
+__all__ = ["RealClip", "CATALOGUE", "DATA_ENVIRONMENT", "data_folder", "present_clips", "real_sequences"]
 
 #: The environment variable naming the data folder when ``--data`` does not.
 DATA_ENVIRONMENT = "BBME_DATA"
@@ -101,6 +101,19 @@ _LOADERS = {
     "otb": lambda clip, data: load_otb(data / clip.path, name=clip.name, fps=clip.fps, label=clip.label,
                                        kind="real", camera=clip.camera, info=clip.info()),
 }
+
+
+#: format -> the files a clip of it needs in the data folder.
+_NEEDS = {
+    "davis": lambda clip, data: [data / clip.path / part / "480p" / clip.name for part in ("JPEGImages", "Annotations")],
+    "otb": lambda clip, data: [data / clip.path / "img", data / clip.path / "groundtruth_rect.txt"],
+}
+
+
+def present_clips(data) -> list[str]:
+    """Names of the catalogue's clips whose files are in the data folder ``data``, in catalogue order."""
+    data = Path(data)
+    return [clip.name for clip in CATALOGUE if all(p.exists() for p in _NEEDS[clip.format](clip, data))]
 
 
 def real_sequences(data, *, names=None) -> list[Sequence]:
