@@ -150,8 +150,8 @@ def _generated(name: str, seed: int):
     except ModuleNotFoundError as exc:
         if exc.name != "bbme.evaluation.scenes":
             raise
-        raise _Failure(f"the generated suites need bbme.evaluation.scenes, which this installation lacks; "
-                       f"name SEQUENCEs or --data instead", 1) from None
+        raise _Failure("the generated suites need bbme.evaluation.scenes, which this installation lacks; "
+                       "name SEQUENCEs or --data instead", 1) from None
     return list(scenes.suite(name, seed=seed))
 
 
