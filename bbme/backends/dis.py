@@ -29,6 +29,9 @@ How a block's motion is made
 * The block's cost is the reference's SAD of the block against the
   candidate at that motion; then the reference's reduction (steps 5 to 8)
   runs on the motion field.
+* For presets with match confidence (steps 4b, 4c), the runner-up cost and
+  the texture are the reference's, around the motion DIS gave: the same
+  confidence test then judges DIS's field, and the same host stages follow.
 
 DIS needs processed frames of at least 16 x 16 pixels (its patches are 8
 pixels and it builds a pyramid); smaller ones are rejected when the stream
@@ -78,8 +81,8 @@ def flow_to_motion(flow_x: np.ndarray, block_size: int, search_range: int,
 class DISStream(Stream):
     """The pipeline with DIS optical flow as the block search; the host is its device."""
 
-    def __init__(self, backend, geometry, batch=1):
-        super().__init__(backend, geometry, batch)
+    def __init__(self, backend, geometry, batch=1, *, confidence=False):
+        super().__init__(backend, geometry, batch, confidence=confidence)
         import cv2
 
         g = geometry
@@ -118,14 +121,21 @@ class DISStream(Stream):
         self._reduced = [reference.reduce(m, self.geometry.search_range) for m in self._motion]
 
     def download(self, maps):
+        g = self.geometry
         out = []
+        fields = maps or self.confidence
         for k, (motion, r) in enumerate(zip(self._motion, self._reduced)):
-            cost = _block_cost(self._previous[k], self._current[k], motion, self.geometry.block_size) if maps else None
+            previous, current = self._previous[k], self._current[k]
+            cost = _block_cost(previous, current, motion, g.block_size) if fields else None
+            confident = self.confidence
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],
-                motion=motion if maps else None, cost=cost,
+                motion=motion if fields else None, cost=cost,
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
+                second=reference.runner_up(previous, current, motion, g.block_size, g.search_range)
+                if confident else None,
+                texture=reference.texture(current, g.block_size) if confident else None,
             ))
         return out
 

@@ -11,6 +11,9 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
+from dataclasses import replace
+
+from ..presets import PRESETS, Preset
 from ..steering import steer
 
 __all__ = ["Configuration", "CONFIGURATIONS", "DEFAULT_SELECTION", "resolve_configurations", "with_backend",
@@ -26,24 +29,44 @@ class Configuration:
     description: str = ""
 
     def as_dict(self) -> dict:
-        return {"name": self.name, "detector": dict(self.detector), "description": self.description}
+        detector = {k: (v.as_dict() if isinstance(v, Preset) else v) for k, v in self.detector.items()}
+        return {"name": self.name, "detector": detector, "description": self.description}
 
 
 def _named(name: str, detector: dict, description: str) -> tuple[str, Configuration]:
     return name, Configuration(name, MappingProxyType(detector), description)
 
 
+_DEFAULT = PRESETS["default"]
+
+#: The default preset's stages added one at a time, each a preset of its own (``docs/QUALITY.md``).
+STAGES = {
+    "+confidence": replace(PRESETS["paper"], name="+confidence", confidence=True,
+                           description="the paper's rule over the confident blocks only"),
+    "+egomotion": replace(_DEFAULT, name="+egomotion", obstacles="columns", tracking=False, hold=1,
+                          description="confidence, the ego-motion fit and moving blocks either way; the paper's "
+                                      "column projection"),
+    "+regions": replace(_DEFAULT, name="+regions", tracking=False, hold=1,
+                        description="as +egomotion, obstacles from regions of moving blocks"),
+    "+tracking": replace(_DEFAULT, name="+tracking", hold=1,
+                         description="as +regions, only confirmed tracks reported"),
+}
+
 #: The named configurations.
 CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
     _named("paper", {"preset": "paper"},
            "Kim & Do's rule on the bit-exact block search (the fastest kernel backend here)"),
+    _named("default", {"preset": "default"},
+           "the default preset: confidence, ego-motion, regions, tracking, steering with hysteresis"),
     _named("dis-paper", {"preset": "paper", "backend": "opencv-dis"},
            "OpenCV's DIS optical flow (ultrafast) feeding the paper's rule: the baseline to beat"),
-    _named("default", {}, "bbme.Detector()'s defaults"),
+    _named("dis-default", {"preset": "default", "backend": "opencv-dis"},
+           "OpenCV's DIS optical flow (ultrafast) feeding the default preset's stages"),
+    *(_named(name, {"preset": preset}, preset.description) for name, preset in STAGES.items()),
 )))
 
 #: What ``bbme evaluate`` runs when no ``--config`` is given.
-DEFAULT_SELECTION = ("paper", "dis-paper")
+DEFAULT_SELECTION = ("paper", "default", "dis-paper", "dis-default")
 
 
 def resolve_configurations(configurations) -> dict[str, Configuration]:
