@@ -108,8 +108,7 @@ class WarpBackend(Backend):
         "candidates": "bbme.backends.warp.candidates:CandidatesStream",
         "naive": "bbme.backends.warp.naive:NaiveStream",
     }
-    #: Variants only one kind of device runs (``split`` parallelises host-side launches).
-    CUDA_ONLY = frozenset()
+    #: Variants only the CPU runs (``split`` parallelises host-side launches).
     CPU_ONLY = frozenset({"split"})
     #: The default variant per kind of device: the fastest there. On the CPU the
     #: pruned search on every core; on a GPU, where a frame's kernels take
@@ -177,8 +176,9 @@ class WarpBackend(Backend):
         return cls(name, kind=kind, description=description, device=device)
 
     def variants(self) -> list[str]:
-        excluded = self.CPU_ONLY if self.kind == "gpu" else self.CUDA_ONLY
-        return [v for v in self.VARIANTS if v not in excluded]
+        if self.kind == "gpu":
+            return [v for v in self.VARIANTS if v not in self.CPU_ONLY]
+        return list(self.VARIANTS)
 
     @property
     def default_variant(self) -> str:
@@ -187,9 +187,15 @@ class WarpBackend(Backend):
     def resolve_variant(self, variant: str | None) -> str:
         variant = super().resolve_variant(variant)
         if variant not in self.variants():
-            where = "CUDA devices" if variant in self.CUDA_ONLY else "the CPU"
             raise ValueError(
                 f"variant must be one of {self.variants()} for backend {self.name!r}, got {variant!r} "
-                f"(it runs on {where} only)"
+                f"(it runs on the CPU only)"
             )
         return variant
+
+    def open_stream(self, geometry, *, variant=None, batch=1):
+        """Open a stream holding the device's lock: it allocates, compiles and (``graph``) captures."""
+        from .device_lock import device_lock
+
+        with device_lock(self.device):
+            return super().open_stream(geometry, variant=variant, batch=batch)

@@ -55,6 +55,7 @@ class GraphStream(WarpStream):
         wp = self._wp
         saved = self._cur
         self._cur = slot
+        # A CPU capture is process-wide in Warp: no other Warp call may run meanwhile.
         try:
             # Modules are loaded at open (see _load), so the capture loads none.
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
@@ -67,24 +68,27 @@ class GraphStream(WarpStream):
 
     def preprocess(self) -> None:
         self._check_open()
-        if self.primed:
-            self._wp.capture_launch(self._graphs[self._cur])
-            self._queued = True
-        else:
-            self._preprocess_kernels(self._cur)
-            self._queued = False
+        with self._lock:
+            if self.primed:
+                self._wp.capture_launch(self._graphs[self._cur])
+                self._queued = True
+            else:
+                self._preprocess_kernels(self._cur)
+                self._queued = False
 
     def match(self) -> None:
         self._check_open()
         if not self._queued:
-            self._match_kernels()
+            with self._lock:
+                self._match_kernels()
 
     def reduce(self) -> None:
         self._check_open()
         if self._queued:
             self._queued = False
         else:
-            self._reduce_kernels()
+            with self._lock:
+                self._reduce_kernels()
 
     def advance(self) -> None:
         super().advance()

@@ -33,7 +33,3 @@ class NaiveStream(WarpStream):
         g = self.geometry
         self._launch_rows(self._match_kernel, g.grid_height, g.grid_width,
                           [self._previous, self._current, self._maps, g.block_size, self.reach, g.proc_width])
-
-    def match(self) -> None:
-        self._check_open()
-        self._match_kernels()

@@ -39,15 +39,14 @@ class PrunedStream(WarpStream):
         self._launch_strided(common.window_sums, g.grid_height, g.proc_width - g.block_size + 1,
                              [self._columns, sums, g.block_size])
 
-    def _match_inputs(self) -> list:
+    def _match_inputs(self, cur: int | None = None) -> list:
+        """The search's inputs when buffer ``cur`` (default: the current one) holds the current frame."""
         g = self.geometry
-        return [self._previous, self._current, self._sums[1 - self._cur], self._sums[self._cur],
+        cur = self._cur if cur is None else cur
+        return [self._proc[1 - cur], self._proc[cur], self._sums[1 - cur], self._sums[cur],
                 self._maps, g.block_size, self.reach, g.proc_width]
 
     def _match_kernels(self) -> None:
         g = self.geometry
         self._launch_rows(self._match_kernel, g.grid_height, g.grid_width, self._match_inputs())
 
-    def match(self) -> None:
-        self._check_open()
-        self._match_kernels()

@@ -5,6 +5,10 @@ launches of each step live in ``_preprocess_kernels``, ``_match_kernels`` and
 ``_reduce_kernels``, which only enqueue work, so that the ``graph`` variant
 can capture them. Everything a stream needs is allocated and compiled when it
 is opened; processing a frame allocates nothing on the device or the host.
+
+Every Warp call of a step runs holding the device's lock
+(:func:`~bbme.backends.warp.device_lock.device_lock`), so that streams in
+several threads never share Warp's process-wide state.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import numpy as np
 from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
+from .device_lock import device_lock
 
 MOTION, COST, MASK, IMAGE = range(4)  # planes of the maps array, as the kernels write them
 
@@ -48,6 +53,8 @@ class WarpStream(Stream):
         self.device = backend.device
         self.is_cuda = bool(self.device.is_cuda)
         self.closed = False
+        # WarpBackend.open_stream holds it while the stream allocates, loads and captures.
+        self._lock = device_lock(self.device)
         g = geometry
         dev = self.device
         #: Largest useful offset: no candidate further than PW - S from its block lies inside the frame.
@@ -160,11 +167,12 @@ class WarpStream(Stream):
                 # The previous upload's copy may still be reading the staging buffer.
                 self._wp.synchronize_event(self._staged)
             np.copyto(self._input_view, frames)
-            self._wp.copy(self._frames, self._staging)
-            self._stream.record_event(self._staged)
+            with self._lock:
+                self._wp.copy(self._frames, self._staging)
+                self._stream.record_event(self._staged)
             self._staged_pending = True
         else:
-            np.copyto(self._input_view, frames)
+            np.copyto(self._input_view, frames)  # host memory: no Warp call
 
     @property
     def resident_preload(self) -> bool:
@@ -179,7 +187,8 @@ class WarpStream(Stream):
             raise ValueError(f"frame_sets must have shape (K, {', '.join(map(str, self._input_shape))}) "
                              f"and dtype uint8, got {frame_sets.shape} {frame_sets.dtype}")
         # Flat, since Warp arrays have at most four dimensions; use_preloaded copies by offset.
-        sets = self._wp.array(frame_sets.ravel(), dtype=self._wp.uint8, device=self.device)
+        with self._lock:
+            sets = self._wp.array(frame_sets.ravel(), dtype=self._wp.uint8, device=self.device)
         self._device_arrays["preloaded"] = sets
         self._preloaded = sets
 
@@ -189,7 +198,8 @@ class WarpStream(Stream):
         size = self._frames.size
         if not 0 <= k < self._preloaded.size // size:
             raise IndexError(f"k must be in [0, {self._preloaded.size // size}), got {k}")
-        self._wp.copy(self._frames, self._preloaded, src_offset=k * size, count=size)
+        with self._lock:
+            self._wp.copy(self._frames, self._preloaded, src_offset=k * size, count=size)
 
     def _preprocess_kernels(self, slot: int) -> None:
         """Preprocess the uploaded frames into processed-frame buffer ``slot``."""
@@ -197,13 +207,24 @@ class WarpStream(Stream):
         self._launch_strided(self._common.preprocess, g.proc_height, g.proc_width,
                              [self._frames, self._proc[slot], g.channels, g.scale])
 
+    def _match_kernels(self) -> None:
+        """Enqueue the block search of the current frame in the previous one (each variant's own)."""
+        raise NotImplementedError
+
     def preprocess(self) -> None:
         self._check_open()
-        self._preprocess_kernels(self._cur)
+        with self._lock:
+            self._preprocess_kernels(self._cur)
+
+    def match(self) -> None:
+        self._check_open()
+        with self._lock:
+            self._match_kernels()
 
     def reduce(self) -> None:
         self._check_open()
-        self._reduce_kernels()
+        with self._lock:
+            self._reduce_kernels()
 
     def _reduce_kernels(self) -> None:
         g, wp = self.geometry, self._wp
@@ -220,9 +241,10 @@ class WarpStream(Stream):
         self._check_open()
         wp = self._wp
         if self.is_cuda:
-            wp.copy(self._summary_host, self._summary)
-            if maps:
-                wp.copy(self._maps_host, self._maps)
+            with self._lock:
+                wp.copy(self._summary_host, self._summary)
+                if maps:
+                    wp.copy(self._maps_host, self._maps)
             wp.synchronize_stream(self._stream)
         g = self.geometry
         gw, off = g.grid_width, self._hist_offset
@@ -268,12 +290,13 @@ class WarpStream(Stream):
             return
         if self.is_cuda:
             self._wp.synchronize_stream(self._stream)
-        self._release()
-        self._device_arrays.clear()
-        self._host_arrays.clear()
-        self._frames = self._proc = self._maps = self._summary = None
-        self._summary_host = self._maps_host = None
-        self._input_view = self._summary_view = self._maps_view = None
+        with self._lock:  # arrays are freed here, and a capture elsewhere must not see it
+            self._release()
+            self._device_arrays.clear()
+            self._host_arrays.clear()
+            self._frames = self._proc = self._maps = self._summary = None
+            self._summary_host = self._maps_host = None
+            self._input_view = self._summary_view = self._maps_view = None
         self.closed = True
 
     def _release(self) -> None:
