@@ -6,6 +6,8 @@ import numpy as np
 
 from . import reference
 from .backends import resolve, warn_fallback
+from .backends.fallback import check_fallback, open_guarded_stream
+from .exclusive import ExclusiveUse
 from .params import Geometry, Params, check_frame, check_grey, check_int
 from .presets import check_preset
 from .result import Result, StepOutputs
@@ -17,14 +19,16 @@ class _StreamingBase:
     """Shared by :class:`Detector` and :class:`BatchDetector`: backend choice and result assembly."""
 
     def __init__(self, *, preset, block_size, search_range, scale, min_column_blocks, backend, variant, maps,
-                 batch):
+                 batch, fallback=None):
         self.preset = check_preset(preset)
         self.params = Params(block_size=block_size, search_range=search_range, scale=scale,
                              min_column_blocks=min_column_blocks)
         if not isinstance(maps, (bool, np.bool_)):
             raise TypeError(f"maps must be a bool, got {type(maps).__name__} {maps!r}")
         self.maps = bool(maps)
+        self.fallback = check_fallback(fallback)
         self._batch = batch
+        self._in_use = ExclusiveUse(f"this {type(self).__name__}")
         self._backend, note = resolve(backend)
         self._variant = self._backend.resolve_variant(variant)
         warn_fallback(note, stacklevel=4)
@@ -57,11 +61,12 @@ class _StreamingBase:
 
     def reset(self) -> None:
         """Start a new stream: forget the previous frame (and the frame size)."""
-        if self._stream is not None:
-            self._stream.close()
-        self._stream = None
-        self._geometry = None
-        self._index = 0
+        with self._in_use:
+            if self._stream is not None:
+                self._stream.close()
+            self._stream = None
+            self._geometry = None
+            self._index = 0
 
     def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
         if self._geometry is None:
@@ -74,12 +79,17 @@ class _StreamingBase:
         return self._geometry
 
     def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
-        if self._stream is None:
-            self._stream = self._backend.open_stream(geometry, variant=self._variant, batch=self._batch)
-            self._geometry = geometry
-        outputs = self._stream.run(frames, maps=self.maps)
-        self._index += 1
-        return outputs
+        with self._in_use:
+            if self._stream is None:
+                self._stream = open_guarded_stream(self._backend, geometry, variant=self._variant,
+                                                   batch=self._batch, fallback=self.fallback)
+                self._geometry = geometry
+            try:
+                outputs = self._stream.run(frames, maps=self.maps)
+            finally:  # after a fallback, the CPU backend computes (and names) the results
+                self._backend, self._variant = self._stream.backend, self._stream.variant
+            self._index += 1
+            return outputs
 
     def _result(self, out: StepOutputs) -> Result:
         g, p = self._geometry, self.params
@@ -121,6 +131,15 @@ class Detector(_StreamingBase):
         Return the grid-shaped maps (motion, cost, mask, motion image) with
         each result (default True). With False only the small results cross
         from the device.
+    fallback : None or "cpu", keyword-only
+        What a device fault mid-stream does (see
+        :mod:`bbme.backends.fallback`): ``None`` (default) raises
+        :class:`~bbme.backends.fallback.DeviceFaultError` naming the backend
+        and the frame; ``"cpu"`` continues on a CPU backend from the previous
+        frame, with one warning, and stays there.
+
+    A detector takes one call at a time: used from a second thread while a
+    call runs, it raises :class:`~bbme.exclusive.ConcurrentUseError`.
 
     Examples
     --------
@@ -131,10 +150,10 @@ class Detector(_StreamingBase):
 
     def __init__(self, *, preset: str = "paper", block_size: int = 8, search_range: int = 16, scale: int = 2,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True):
+                 maps: bool = True, fallback: str | None = None):
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=1)
+                         maps=maps, batch=1, fallback=fallback)
 
     def process(self, frame: np.ndarray) -> Result | None:
         """Process the next frame.
@@ -168,11 +187,11 @@ class BatchDetector(_StreamingBase):
 
     def __init__(self, *, streams: int, preset: str = "paper", block_size: int = 8, search_range: int = 16,
                  scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True):
+                 maps: bool = True, fallback: str | None = None):
         streams = check_int("streams", streams, minimum=1)
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=streams)
+                         maps=maps, batch=streams, fallback=fallback)
 
     @property
     def streams(self) -> int:
