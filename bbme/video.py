@@ -5,10 +5,14 @@ that cannot be opened, a video that ends before the frame count its header
 announces, a camera that stops delivering, or a frame whose size differs
 from the first each raise :class:`InputError` with one line saying so.
 
-Writers always leave a valid file behind: video frames go through
-``cv2.VideoWriter`` and are finalised by :meth:`FrameWriter.close` (also on
-errors and Ctrl-C, when used as a context manager), PNG frames are written
-whole and then renamed into place, and JSON lines are flushed one by one.
+Writers never leave a half-written file under an output's name: each
+writes under a hidden temporary name beside it (:func:`bbme.outputs.partial_path`)
+and :meth:`FrameWriter.close` (also on errors and Ctrl-C, when used as a
+context manager) moves the finished file into place, replacing an earlier
+one only then (:func:`bbme.outputs.publish`). A writer that wrote nothing
+publishes nothing and leaves an earlier file as it was. JSON lines are
+flushed one by one, so the temporary file of a killed run holds every line
+written before.
 """
 
 from __future__ import annotations
@@ -16,11 +20,14 @@ from __future__ import annotations
 import json
 import os
 import re
+import secrets
 from pathlib import Path
 from typing import Iterable, Iterator
 
 import cv2
 import numpy as np
+
+from .outputs import OutputError, discard, partial_path, publish, sync
 
 __all__ = [
     "InputError", "TruncatedInputError", "OutputError",
@@ -42,10 +49,6 @@ class InputError(RuntimeError):
 
 class TruncatedInputError(InputError):
     """A video or image sequence ended before the frame count its header announced."""
-
-
-class OutputError(RuntimeError):
-    """An output path cannot be written."""
 
 
 def quiet_opencv() -> None:
@@ -336,7 +339,9 @@ def check_output_path(path: str | os.PathLike) -> Path:
         raise OutputError(f"cannot write {path}: it is a folder")
     if kind == "png-folder" and path.exists() and not path.is_dir():
         raise OutputError(f"cannot write PNG frames into {path}: it is a file, not a folder")
-    target = path if path.exists() else parent
+    # Written beside it under a temporary name, then renamed: the folder must take new files
+    # (a PNG folder that exists takes them itself).
+    target = path if kind == "png-folder" and path.is_dir() else parent
     if not os.access(target, os.W_OK):
         raise OutputError(f"cannot write {path}: permission denied")
     return path
@@ -380,8 +385,9 @@ class FrameWriter:
 class VideoFileWriter(FrameWriter):
     """A video file through ``cv2.VideoWriter`` (mp4v for .mp4/.mov/.mkv, MJPG for .avi).
 
-    The file is opened with the first frame (which fixes the size); until
-    :meth:`close` runs the container is incomplete.
+    The video is written, from the first frame on (which fixes the size),
+    under a temporary name beside ``path``; :meth:`close` finishes the
+    container and moves it onto ``path``.
     """
 
     def __init__(self, path: str | os.PathLike, fps: float):
@@ -390,14 +396,18 @@ class VideoFileWriter(FrameWriter):
             raise ValueError(f"fps must be a positive number, got {fps!r}")
         self.fps = float(fps)
         self._writer: cv2.VideoWriter | None = None
+        self._partial: Path | None = None
 
     def write(self, frame: np.ndarray, index: int | None = None) -> None:
         frame = self._check(frame)
         if self._writer is None:
             fourcc = cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES.get(self.path.suffix.lower(), "mp4v"))
-            writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, self._size)
+            self._partial = partial_path(self.path)
+            writer = cv2.VideoWriter(str(self._partial), fourcc, self.fps, self._size)
             if not writer.isOpened():
                 writer.release()
+                discard(self._partial)
+                self._partial = None
                 raise OutputError(f"cannot write video {self.path}: OpenCV could not open it for writing")
             self._writer = writer
         self._writer.write(frame)
@@ -407,46 +417,72 @@ class VideoFileWriter(FrameWriter):
         if self._writer is not None:
             self._writer.release()
             self._writer = None
+            partial, self._partial = self._partial, None
+            publish(partial, self.path)
 
 
 class PngFolderWriter(FrameWriter):
     """One PNG per frame, ``frame_000001.png`` ... (numbered by input frame), in a folder.
 
-    Each file is encoded in full, written under a temporary name and renamed,
-    so an interrupted run never leaves a partial PNG. Files of that naming
-    left in the folder by an earlier run are removed when the first frame is
-    written, as a video file would be overwritten.
+    Frames are written into a hidden staging folder (inside ``path`` when it
+    exists, beside it otherwise); :meth:`close` moves them into ``path`` (a
+    new folder is renamed into place whole) and only then removes the files
+    of that naming an earlier run left there, as a video file would be
+    replaced. Other files in the folder are never touched.
     """
 
     NAME = re.compile(r"frame_\d{6,}\.png")
 
     def __init__(self, path: str | os.PathLike):
         super().__init__(path)
-        self._started = False
+        self._staging: Path | None = None
+        self._written: set[str] = set()
+
+    def _stage(self) -> Path:
+        try:
+            if self.path.is_dir():
+                staging = self.path / f".bbme-{secrets.token_hex(4)}.partial"
+            else:
+                staging = partial_path(self.path)
+                staging.unlink()  # reserved the name; a folder takes it
+            staging.mkdir()
+        except OSError as exc:
+            raise OutputError(f"cannot write PNG frames into {self.path}: {exc.strerror or exc}") from None
+        return staging
 
     def write(self, frame: np.ndarray, index: int | None = None) -> None:
         frame = self._check(frame)
-        if not self._started:
-            try:
-                self.path.mkdir(exist_ok=True)
-                for old in self.path.iterdir():
-                    if self.NAME.fullmatch(old.name):
-                        old.unlink()
-            except OSError as exc:
-                raise OutputError(f"cannot write PNG frames into {self.path}: {exc.strerror or exc}") from None
-            self._started = True
+        if self._staging is None:
+            self._staging = self._stage()
         index = self.frames_written if index is None else index
         ok, data = cv2.imencode(".png", frame)
         if not ok:
             raise OutputError(f"cannot encode frame {index} as PNG")
-        final = self.path / f"frame_{index:06d}.png"
-        partial = self.path / f".frame_{index:06d}.png.part"
+        name = f"frame_{index:06d}.png"
         try:
-            partial.write_bytes(data.tobytes())
-            os.replace(partial, final)
+            (self._staging / name).write_bytes(data.tobytes())
         except OSError as exc:
-            raise OutputError(f"cannot write {final}: {exc.strerror or exc}") from None
+            raise OutputError(f"cannot write {self.path / name}: {exc.strerror or exc}") from None
+        self._written.add(name)
         self.frames_written += 1
+
+    def close(self) -> None:
+        staging, self._staging = self._staging, None
+        if staging is None:
+            return
+        try:
+            if not self.path.exists():
+                os.replace(staging, self.path)  # a new folder: in place at once, whole
+                return
+            for name in sorted(self._written):
+                publish(staging / name, self.path / name, sync_folder=False)
+            sync(self.path)
+            for old in self.path.iterdir():
+                if self.NAME.fullmatch(old.name) and old.name not in self._written:
+                    old.unlink()
+            discard(staging)
+        except OSError as exc:
+            raise OutputError(f"cannot write PNG frames into {self.path}: {exc.strerror or exc}") from None
 
 
 def open_writer(path: str | os.PathLike, fps: float) -> FrameWriter:
@@ -456,14 +492,20 @@ def open_writer(path: str | os.PathLike, fps: float) -> FrameWriter:
 
 
 class JsonLinesWriter:
-    """One JSON object per line, each flushed whole, so the file stays valid when a run stops."""
+    """One JSON object per line, each flushed whole, under a temporary name until :meth:`close`.
+
+    :meth:`close` moves the file onto ``path`` if a line was written (an
+    earlier file there is replaced then, not before).
+    """
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
         self.lines_written = 0
+        self._partial = partial_path(self.path)
         try:
-            self._file = open(self.path, "w", encoding="utf-8")
+            self._file = open(self._partial, "w", encoding="utf-8")
         except OSError as exc:
+            discard(self._partial)
             raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
 
     def write(self, record: dict) -> None:
@@ -476,8 +518,13 @@ class JsonLinesWriter:
         self.lines_written += 1
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.close()
+        if self._file.closed:
+            return
+        self._file.close()
+        if self.lines_written:
+            publish(self._partial, self.path)
+        else:
+            discard(self._partial)
 
     def __enter__(self):
         return self

@@ -299,12 +299,18 @@ def test_ctrl_c_stops_cleanly(tmp_path, clip_frames):
          "--out", str(out), "--panels", str(panels), "--json", str(js)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    def lines_so_far() -> int:
+        # Until the run ends the JSON lines go to a hidden partial file beside f.jsonl.
+        partial = [p for p in tmp_path.iterdir() if p.name.startswith(".f.jsonl.")]
+        return len(partial[0].read_text().splitlines()) if partial else 0
+
     try:
         deadline = time.monotonic() + 60
-        while not (js.exists() and len(js.read_text().splitlines()) >= 5):
+        while lines_so_far() < 5:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no progress within 60 s"
             time.sleep(0.05)
+        assert not js.exists() and not out.exists()
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
@@ -318,6 +324,7 @@ def test_ctrl_c_stops_cleanly(tmp_path, clip_frames):
     assert [r["frame"] for r in records] == list(range(1, len(records) + 1))
     assert len(read_video(out)) == len(read_video(panels)) == len(records)
     assert f"{len(records)} frames on numpy" in stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.jsonl", "long.mp4", "out.mp4", "panels.mp4"]
 
 
 # -- backends, progress --------------------------------------------------------

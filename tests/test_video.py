@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -250,14 +251,22 @@ def test_png_folder_writer(tmp_path, clip):
     with writer:
         for i in (1, 2, 3):
             writer.write(clip[i], i)
+        # Until the run ends the earlier output stays as it was; the new frames are staged, hidden.
+        visible = sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))
+        assert visible == ["frame_000099.png", "keep.txt"]
     assert sorted(p.name for p in folder.iterdir()) == [
         "frame_000001.png", "frame_000002.png", "frame_000003.png", "keep.txt"]
     assert np.array_equal(cv2.imread(str(folder / "frame_000002.png")), clip[2])
-    # A folder that does not exist yet is created with the first frame.
+    # A folder that does not exist yet appears, whole, when the writer closes.
     new = tmp_path / "fresh"
     with open_writer(new, fps=10) as writer:
         writer.write(clip[0])
+        assert not new.exists()
     assert [p.name for p in new.iterdir()] == ["frame_000000.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh", "panels"]
+    # A writer that wrote nothing leaves the folder as it was.
+    open_writer(folder, fps=10).close()
+    assert len(list(folder.iterdir())) == 4
 
 
 def test_writer_checks_frames(tmp_path, clip):
@@ -274,7 +283,7 @@ def test_writer_checks_frames(tmp_path, clip):
 
 def test_unwritable_video(tmp_path, clip):
     writer = VideoFileWriter(tmp_path / "missing" / "a.mp4", 10)
-    with pytest.raises(OutputError, match="cannot write video"):
+    with pytest.raises(OutputError, match="cannot write .*a.mp4: No such file"):
         writer.write(clip[0])
     writer.close()
 
@@ -298,15 +307,37 @@ def test_check_output_path(tmp_path):
 
 def test_json_lines_are_flushed_one_by_one(tmp_path):
     path = tmp_path / "f.jsonl"
+    path.write_text("earlier run\n")
     writer = JsonLinesWriter(path)
     writer.write({"frame": 1, "obstacles": []})
-    # Readable while still open: a run stopped here leaves a valid file.
-    assert [json.loads(line) for line in path.read_text().splitlines()] == [{"frame": 1, "obstacles": []}]
+    # Until close the earlier file stays; the lines so far are whole in the hidden partial file.
+    assert path.read_text() == "earlier run\n"
+    (partial,) = [p for p in tmp_path.iterdir() if p.name.startswith(".f.jsonl.")]
+    assert [json.loads(line) for line in partial.read_text().splitlines()] == [{"frame": 1, "obstacles": []}]
     writer.write({"frame": 2})
     writer.close()
     assert len(path.read_text().splitlines()) == 2 and writer.lines_written == 2
+    assert [p.name for p in tmp_path.iterdir()] == ["f.jsonl"]
+    JsonLinesWriter(path).close()  # nothing written: the file stays as it was
+    assert len(path.read_text().splitlines()) == 2
     with pytest.raises(OutputError, match="cannot write"):
         JsonLinesWriter(tmp_path / "missing" / "f.jsonl")
+
+
+def test_video_appears_only_when_complete(tmp_path, clip):
+    path = tmp_path / "a.avi"
+    path.write_bytes(b"an earlier video")
+    with VideoFileWriter(path, 10) as writer:
+        for frame in clip[:4]:
+            writer.write(frame)
+        assert path.read_bytes() == b"an earlier video"
+        (partial,) = [p for p in tmp_path.iterdir() if p.name.startswith(".a.avi.")]
+        assert partial.suffix == ".avi"
+    assert len(read_video(path)) == 4 and [p.name for p in tmp_path.iterdir()] == ["a.avi"]
+    # Permissions are the usual ones (the umask's), not a temporary file's 0600.
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 # -- drawing -----------------------------------------------------------------

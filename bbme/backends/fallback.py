@@ -155,10 +155,10 @@ class GuardedStream:
                 errors.append(f"{backend.name}: {type(exc).__name__}: {exc}")
                 continue
             self.backend, self.variant, self._stream = backend, stream.variant, stream
-            since = f"from frame {fault.frame - 1}" if self._previous is not None else "from that frame"
+            since = fault.frame - 1 if self._previous is not None else fault.frame
             skipped = f" ({'; '.join(errors)})" if errors else ""
             warnings.warn(f"bbme: {fault}; continuing on {backend.name!r} (variant {stream.variant!r}) "
-                          f"{since}{skipped}", RuntimeWarning, stacklevel=5)
+                          f"from frame {since}{skipped}", RuntimeWarning, stacklevel=5)
             return
         raise RuntimeError(f"{fault}; no CPU backend could take over: {'; '.join(errors)}") from None
 

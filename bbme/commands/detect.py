@@ -25,8 +25,19 @@ container announces, less a tolerance of ``1 + count // 100`` frames for
 containers that estimate the count: the frames decoded are processed and
 written, then the command exits with 1. A file that cannot be opened at all
 (an mp4 cut before its index, random bytes) is reported before any output
-is created. Videos and PNG folders are created with their first frame, the
-JSON file once the input is open.
+is created.
+
+Outputs never destroy inputs and never look complete before they are (see
+:mod:`bbme.outputs`): an output that is an input (by path, link or inode),
+or a folder holding one, is refused before anything is opened; each output
+is written under a hidden temporary name beside it and moved into place
+when the run ends, replacing an earlier file of that name only then. A run
+that processed no frame leaves no output (and an earlier one as it was).
+
+``--fallback cpu``: when the device fails mid-stream, detection continues
+on a CPU backend from the previous frame, with one warning line, and no
+frame is lost (:mod:`bbme.backends.fallback`); without it such a failure
+ends the run with 1, naming the backend and the frame.
 """
 
 from __future__ import annotations
@@ -44,7 +55,9 @@ from pathlib import Path
 
 from .. import render
 from ..backends import BackendUnavailableError
+from ..backends.fallback import DeviceFaultError
 from ..detector import Detector
+from ..outputs import check_outputs
 from ..steering import steer
 from ..video import (FrameSource, InputError, JsonLinesWriter, OutputError, check_output_path, open_source,
                      open_writer, quiet_opencv)
@@ -62,6 +75,9 @@ def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--backend", default="auto",
                        help="backend name (see 'bbme backends'), or 'auto' for the fastest here (default)")
     group.add_argument("--variant", default=None, help="kernel variant (default: the backend's fastest)")
+    group.add_argument("--fallback", choices=["cpu"], default=None,
+                       help="if the device fails mid-stream, continue on a CPU backend from the previous "
+                            "frame (one warning line) instead of stopping")
     group.add_argument("--block-size", type=int, default=8, metavar="S", help="block side in processed pixels (8)")
     group.add_argument("--search-range", type=int, default=16, metavar="R",
                        help="horizontal search range -R..R in processed pixels (16)")
@@ -125,16 +141,29 @@ def option_error(exc: Exception) -> None:
     error(message)
 
 
+def warning_line(message) -> None:
+    """Print a warning as one ``bbme: warning: ...`` line on stderr."""
+    message = str(message)
+    error(f"warning: {message[len('bbme: '):] if message.startswith('bbme: ') else message}")
+
+
+@contextmanager
+def warnings_as_lines():
+    """While inside, every warning shown is one :func:`warning_line` (a device fallback's, for one)."""
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, *rest, **kw: warning_line(message)
+        yield
+
+
 def make_detector(args: argparse.Namespace, *, maps: bool) -> Detector:
     """The detector the options ask for; a fallback warning is printed as one line."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         detector = Detector(block_size=args.block_size, search_range=args.search_range, scale=args.scale,
                             min_column_blocks=args.min_column_blocks, backend=args.backend,
-                            variant=args.variant, maps=maps)
+                            variant=args.variant, maps=maps, fallback=getattr(args, "fallback", None))
     for warning in caught:
-        message = str(warning.message)
-        error(f"warning: {message[len('bbme: '):] if message.startswith('bbme: ') else message}")
+        warning_line(warning.message)
     return detector
 
 
@@ -235,24 +264,24 @@ def stop_on_interrupt():
 
 @contextmanager
 def sigint_deferred():
-    """Hold Ctrl-C off while outputs are finalised, so they are never left half-written."""
+    """Hold Ctrl-C off while outputs are finalised, so they are never left half-written.
+
+    Yields a list that gets one entry per Ctrl-C held off; the caller reports
+    the run as interrupted when it is not empty.
+    """
+    held: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield held
         return
-    pending = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
     try:
-        yield
+        yield held
     finally:
         signal.signal(signal.SIGINT, previous)
 
 
 class Outputs:
-    """The requested outputs, finalised by :meth:`close`.
-
-    The JSON file is created at once; videos and PNG folders with their
-    first frame (which fixes their size).
-    """
+    """The requested outputs, written under temporary names and moved into place by :meth:`close`."""
 
     def __init__(self, *, out: str | None, panels: str | None, json_path: str | None, fps: float,
                  params, tile_width: int = render.TILE_WIDTH):
@@ -280,23 +309,30 @@ class Outputs:
             self.json.write(record)
 
     def close(self) -> None:
+        """Finish every output and move it into place; raises the first OutputError after trying all."""
+        failed = None
         for writer in (self.annotated, self.panels, self.json):
             if writer is not None:
-                writer.close()
+                try:
+                    writer.close()
+                except OutputError as exc:
+                    failed = failed or exc
+        if failed is not None:
+            raise failed
 
     def describe(self) -> list[str]:
+        """The outputs written (those that got at least one frame), for the summary line."""
         parts = []
         for writer, what in ((self.annotated, "annotated video"), (self.panels, "panels")):
-            if writer is not None:
+            if writer is not None and writer.frames_written:
                 parts.append(f"{writer.path} ({what}, {writer.frames_written} frames)")
-        if self.json is not None:
+        if self.json is not None and self.json.lines_written:
             parts.append(f"{self.json.path} ({self.json.lines_written} lines)")
         return parts
 
 
-def check_outputs(args: argparse.Namespace) -> None:
-    """Fail before any work if an output cannot be written or two outputs share a path."""
-    paths = [p for p in (args.out, args.panels, args.json) if p]
+def check_output_paths(args: argparse.Namespace) -> None:
+    """Fail before any work if an output cannot be written, is an input, or shares a path with another."""
     for path in (args.out, args.panels):
         if path:
             check_output_path(path)
@@ -307,9 +343,15 @@ def check_outputs(args: argparse.Namespace) -> None:
             raise OutputError(f"cannot write {json_path}: folder {parent} does not exist")
         if json_path.is_dir():
             raise OutputError(f"cannot write {json_path}: it is a folder")
-    resolved = [Path(p).resolve() for p in paths]
-    if len(set(resolved)) != len(resolved):
-        raise OutputError("--out, --panels and --json must name different paths")
+    check_outputs([args.input], {"--out": args.out, "--panels": args.panels, "--json": args.json})
+
+
+def fps_option_valid(args: argparse.Namespace) -> bool:
+    """Check --fps before any work (0, negative, inf and nan cannot time a video), printing why."""
+    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
+        error(f"--fps must be a positive number, got {args.fps:g}")
+        return False
+    return True
 
 
 def warm_up(detector: Detector, frame) -> None:
@@ -330,10 +372,7 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
     Returns the exit status (see the module's docstring) after printing the
     summary on stdout and, on failure, one line on stderr.
     """
-    fps = args.fps if args.fps else (source.fps or DEFAULT_FPS)
-    if not (math.isfinite(fps) and fps > 0):
-        error(f"--fps must be a positive number, got {args.fps}")
-        return 2
+    fps = args.fps if args.fps is not None else (source.fps or DEFAULT_FPS)
     try:
         outputs = Outputs(out=args.out, panels=args.panels, json_path=args.json, fps=fps,
                           params=detector.params)
@@ -348,7 +387,7 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
     status, problem = 0, None
     started = time.perf_counter()
     try:
-        with stop_on_interrupt() as interrupt:
+        with stop_on_interrupt() as interrupt, warnings_as_lines():
             for count, frame in enumerate(source, start=1):
                 try:
                     if count == 1:
@@ -367,24 +406,29 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                     raise KeyboardInterrupt
                 if args.max_frames is not None and count >= args.max_frames:
                     break
-        if source.frames_read < 2 and status == 0:
+        if source.frames_read < 2:
             status, problem = 1, (f"{input_name} delivered {source.frames_read} frame(s); detection compares "
                                   f"consecutive frames and needs at least 2")
-    except (InputError, OutputError) as exc:
+    except (InputError, OutputError, DeviceFaultError) as exc:
         status, problem = 1, str(exc)
     except KeyboardInterrupt:
         status, problem = 130, f"interrupted after {stats.frames} frames"
     finally:
-        with sigint_deferred():
+        with sigint_deferred() as held:
             progress.finish()
-            outputs.close()
+            try:
+                outputs.close()
+            except OutputError as exc:  # the run's own problem, if any, is told first
+                status, problem = 1, "; ".join(filter(None, (problem, str(exc))))
             source.close()
+        if held and status != 130:
+            status, problem = 130, f"interrupted after {stats.frames} frames"
     elapsed = time.perf_counter() - started
     if stats.frames:
         print(f"bbme: {stats.frames} frames on {detector.backend} ({detector.variant}): "
               f"mean {stats.mean_fps():.1f} fps, worst {stats.worst_fps():.1f} fps "
               f"(detector time); {elapsed:.1f} s in all")
-    else:
+    elif not problem:  # a problem's own line says why nothing was processed
         print("bbme: no frame processed")
     written = outputs.describe()
     if written:
@@ -422,8 +466,10 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and args.max_frames < 2:
         error(f"--max-frames must be >= 2 (detection compares consecutive frames), got {args.max_frames}")
         return 2
+    if not fps_option_valid(args):
+        return 2
     try:
-        check_outputs(args)
+        check_output_paths(args)
     except OutputError as exc:
         error(str(exc))
         return 1
