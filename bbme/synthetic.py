@@ -15,7 +15,7 @@ import numpy as np
 
 from .params import check_int
 
-__all__ = ["Walker", "SyntheticClip", "synthetic_clip", "textured_image"]
+__all__ = ["Walker", "SyntheticClip", "textured_image"]
 
 
 def textured_image(height: int, width: int, rng: np.random.Generator, *, channels: int = 3) -> np.ndarray:
@@ -138,9 +138,3 @@ class SyntheticClip:
             cx = walker.x + walker.speed * index
             yield (int(round(cx - w / 2)), int(round(walker.y - h / 2)),
                    int(round(cx + w / 2)), int(round(walker.y + h / 2)))
-
-
-def synthetic_clip(frames: int = 60, **kwargs) -> np.ndarray:
-    """All frames of a :class:`SyntheticClip` as one (frames, H, W, 3) uint8 array."""
-    clip = SyntheticClip(frames, **kwargs)
-    return np.stack(list(clip))

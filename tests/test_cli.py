@@ -24,7 +24,7 @@ from bbme.render import panel_shape
 from bbme.synthetic import SyntheticClip
 from bbme.video import VideoFileWriter
 
-from conftest import SHARED_DATA, read_video
+from conftest import read_video, skip_without_data
 
 DECISIONS = {"straight", "left", "right", "stop"}
 
@@ -87,11 +87,7 @@ def clip_pngs(tmp_path_factory, clip_frames):
 
 
 def shared(relative: str) -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"real clips not available: {SHARED_DATA} is absent (the shared data folder beside the repo)")
-    if not (SHARED_DATA / relative.split("%")[0]).exists():
-        pytest.skip(f"{relative} is absent from {SHARED_DATA}")
-    return SHARED_DATA / relative
+    return skip_without_data(relative)
 
 
 # -- demo --------------------------------------------------------------------
@@ -202,9 +198,7 @@ def test_detect_real_clips(tmp_path, relative, max_frames, frames, size):
 def test_lucia_walker_is_found_where_the_annotation_is(tmp_path):
     """On DAVIS 'lucia' the detector's boxes overlap the annotated walker in most frames."""
     pattern = shared("davis2016/JPEGImages/480p/lucia/%05d.jpg")
-    masks = SHARED_DATA / "davis2016/Annotations/480p/lucia"
-    if not masks.is_dir():
-        pytest.skip(f"annotations absent: {masks}")
+    masks = shared("davis2016/Annotations/480p/lucia")
     js = tmp_path / "f.jsonl"
     run = bbme_command("detect", pattern, "--backend", "numpy", "--max-frames", 20, "--json", js)
     assert run.returncode == 0, run.stderr

@@ -7,6 +7,8 @@ input must raise the same exception, with the same message, everywhere.
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -111,7 +113,8 @@ EDGE_CASES = {
 def test_random_frames(engine, case):
     params = dict(EDGE_CASES[case])
     shape = params.pop("shape")
-    frames = random_frames(np.random.default_rng(hash(case) % 2**32), 3, shape)
+    # A seed from the case's name that every process agrees on (hash() of a str differs per process).
+    frames = random_frames(np.random.default_rng(zlib.crc32(case.encode())), 3, shape)
     check_stream(engine, frames, **params)
 
 

@@ -19,7 +19,7 @@ from bbme.video import (CameraSource, ImageFolderSource, ImagePatternSource, Inp
                         JsonLinesWriter, OutputError, PngFolderWriter, TruncatedInputError, VideoFileSource,
                         VideoFileWriter, check_output_path, open_source, open_writer)
 
-from conftest import SHARED_DATA, read_video
+from conftest import read_video, skip_without_data
 
 
 @pytest.fixture(scope="module")
@@ -228,11 +228,7 @@ def test_open_source_rejects_other_types():
     ("fastmcd_woman/woman.mp4", 479),
 ])
 def test_real_clips_are_read_whole(relative, frames):
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"real clips not available: {SHARED_DATA} is absent")
-    path = SHARED_DATA / relative
-    if not (SHARED_DATA / relative.split("%")[0]).exists():
-        pytest.skip(f"{relative} is absent from {SHARED_DATA}")
+    path = skip_without_data(relative)
     source = open_source(str(path))
     count = sum(1 for _ in source)  # a short read would raise TruncatedInputError
     assert count == frames == source.frame_count
