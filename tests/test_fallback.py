@@ -46,8 +46,8 @@ def inject(monkeypatch, backend: str, fault: str, frame: int, stream: int = 1) -
     which = stream
     record = {"streams": 0, "raised": 0}
 
-    def open_stream(geometry, *, variant=None, batch=1):
-        stream = opened(geometry, variant=variant, batch=batch)
+    def open_stream(geometry, *, variant=None, batch=1, **options):
+        stream = opened(geometry, variant=variant, batch=batch, **options)
         record["streams"] += 1
         if record["streams"] != which:
             return stream
@@ -139,7 +139,7 @@ def test_fault_on_the_first_frame_and_at_open(clip, monkeypatch):
         got = results_of(bbme.Detector(backend="warp:cpu", fallback="cpu", **PARAMS), clip)
     assert all(same(r, g) for r, g in zip(reference, got)) and len(got) == FRAMES - 1
 
-    def broken(geometry, *, variant=None, batch=1):
+    def broken(geometry, *, variant=None, batch=1, **options):
         raise RuntimeError("injected: no context")
 
     monkeypatch.setattr(get_backend("warp:cpu"), "open_stream", broken)

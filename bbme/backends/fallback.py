@@ -92,20 +92,22 @@ class GuardedStream:
 
     Offers what the detectors use of a stream: :meth:`run`, :meth:`memory`,
     :meth:`close`, and the ``backend`` and ``variant`` now computing.
+    ``options`` go to every ``open_stream`` call, the fallback's included.
     """
 
-    def __init__(self, backend: Backend, geometry, *, variant: str, batch: int, fallback: str | None):
+    def __init__(self, backend: Backend, geometry, *, variant: str, batch: int, fallback: str | None, **options):
         self.backend = backend
         self.variant = variant
         self.geometry = geometry
         self.batch = batch
         self.fallback = check_fallback(fallback)
+        self._options = options
         self.frames_run = 0  # frames given to the stream so far (the next frame's index)
         self._previous: np.ndarray | None = None  # the last frames run, kept only for a fallback
         self._fault: DeviceFaultError | None = None
         self._stream: Stream | None = None
         try:
-            self._stream = backend.open_stream(geometry, variant=variant, batch=batch)
+            self._stream = backend.open_stream(geometry, variant=variant, batch=batch, **options)
         except _INPUT_ERRORS:
             raise
         except Exception as exc:
@@ -148,7 +150,7 @@ class GuardedStream:
         errors = []
         for backend in cpu_backend_for(self.backend):
             try:
-                stream = backend.open_stream(self.geometry, variant=None, batch=self.batch)
+                stream = backend.open_stream(self.geometry, variant=None, batch=self.batch, **self._options)
                 if self._previous is not None:
                     stream.run(self._previous, maps=False)  # primes: returns None
             except Exception as exc:  # try the next; the NumPy reference comes last
@@ -181,7 +183,10 @@ class GuardedStream:
             self._stream = None
 
 
-def open_guarded_stream(backend: Backend, geometry, *, variant: str, batch: int,
-                        fallback: str | None) -> GuardedStream:
-    """Open ``backend``'s stream of ``variant`` for ``geometry`` inside a :class:`GuardedStream`."""
-    return GuardedStream(backend, geometry, variant=variant, batch=batch, fallback=fallback)
+def open_guarded_stream(backend: Backend, geometry, *, variant: str, batch: int, fallback: str | None,
+                        **options) -> GuardedStream:
+    """Open ``backend``'s stream of ``variant`` for ``geometry`` inside a :class:`GuardedStream`.
+
+    ``options`` are passed on to :meth:`Backend.open_stream`.
+    """
+    return GuardedStream(backend, geometry, variant=variant, batch=batch, fallback=fallback, **options)

@@ -193,9 +193,9 @@ class WarpBackend(Backend):
             )
         return variant
 
-    def open_stream(self, geometry, *, variant=None, batch=1):
+    def open_stream(self, geometry, *, variant=None, batch=1, **options):
         """Open a stream holding the device's lock: it allocates, compiles and (``graph``) captures."""
         from .device_lock import device_lock
 
         with device_lock(self.device):
-            return super().open_stream(geometry, variant=variant, batch=batch)
+            return super().open_stream(geometry, variant=variant, batch=batch, **options)

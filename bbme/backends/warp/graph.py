@@ -55,7 +55,7 @@ class GraphStream(WarpStream):
         wp = self._wp
         saved = self._cur
         self._cur = slot
-        # A CPU capture is process-wide in Warp: no other Warp call may run meanwhile.
+        # A CPU capture is process-wide in Warp: WarpBackend.open_stream holds the device lock meanwhile.
         try:
             # Modules are loaded at open (see _load), so the capture loads none.
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:

@@ -49,4 +49,3 @@ class PrunedStream(WarpStream):
     def _match_kernels(self) -> None:
         g = self.geometry
         self._launch_rows(self._match_kernel, g.grid_height, g.grid_width, self._match_inputs())
-
