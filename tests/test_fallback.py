@@ -217,3 +217,28 @@ def test_command_line_fallback(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and "backend 'warp:cpu' (variant 'split') failed on frame 4: RuntimeError" in err[0]
     assert err[0].endswith("what was processed is written")
     assert records("stopped.jsonl") == records("calm.jsonl")[:3]
+
+
+def test_when_no_cpu_backend_can_take_over(clip, monkeypatch):
+    from bbme.backends import fallback
+
+    inject(monkeypatch, "numpy", "launch", frame=2)
+    monkeypatch.setattr(fallback, "cpu_backend_for", lambda failed: [get_backend("numpy")])
+    numpy_open = get_backend("numpy").open_stream
+    calls = {"n": 0}
+
+    def second_open_fails(geometry, **kwargs):
+        calls["n"] += 1
+        if calls["n"] > 1:
+            raise RuntimeError("injected: no memory")
+        return numpy_open(geometry, **kwargs)
+
+    monkeypatch.setattr(get_backend("numpy"), "open_stream", second_open_fails)
+    detector = bbme.Detector(backend="numpy", fallback="cpu", **PARAMS)
+    detector.process(clip[0])
+    detector.process(clip[1])
+    with pytest.raises(DeviceFaultError, match="failed on frame 2: .*no CPU backend could take over: numpy: "
+                                               "RuntimeError: injected: no memory"):
+        detector.process(clip[2])
+    with pytest.raises(DeviceFaultError, match="failed on frame 2"):
+        detector.process(clip[3])

@@ -162,7 +162,9 @@ class GuardedStream:
             warnings.warn(f"bbme: {fault}; continuing on {backend.name!r} (variant {stream.variant!r}) "
                           f"from frame {since}{skipped}", RuntimeWarning, stacklevel=5)
             return
-        raise RuntimeError(f"{fault}; no CPU backend could take over: {'; '.join(errors)}") from None
+        self._fault = fault  # nothing to continue on: later frames raise the fault again
+        raise DeviceFaultError(fault.backend, fault.variant, fault.frame, fault.cause,
+                               note=f"; no CPU backend could take over: {'; '.join(errors)}") from fault.cause
 
     def memory(self) -> dict[str, int]:
         return self._stream.memory() if self._stream is not None else {"device": 0, "host": 0}
