@@ -8,6 +8,8 @@ import numbers
 import numpy as np
 
 from .backends import resolve, warn_fallback
+from .backends.fallback import check_fallback, open_guarded_stream
+from .exclusive import ExclusiveUse
 from .params import Geometry, Params, check_frame, check_grey, check_int
 from .presets import DEFAULT_PRESET, resolve_preset
 from .result import Result, StepOutputs
@@ -21,7 +23,7 @@ class _StreamingBase:
     """Shared by :class:`Detector` and :class:`BatchDetector`: backend choice and result assembly."""
 
     def __init__(self, *, preset, block_size, search_range, scale, min_column_blocks, backend, variant, maps,
-                 batch, fps, path_width, margin):
+                 batch, fps, path_width, margin, fallback):
         self.preset = resolve_preset(preset)
         self.params = Params(block_size=block_size, search_range=search_range, scale=scale,
                              min_column_blocks=min_column_blocks)
@@ -34,7 +36,9 @@ class _StreamingBase:
         self.fps = None if fps is None else float(fps)
         self.path_width, self.margin = check_steering_options(path_width=path_width, margin=margin)
         self._stages: HostStages | None = None
+        self.fallback = check_fallback(fallback)
         self._batch = batch
+        self._in_use = ExclusiveUse(f"this {type(self).__name__}")
         self._backend, note = resolve(backend)
         self._variant = self._backend.resolve_variant(variant)
         warn_fallback(note, stacklevel=4)
@@ -67,12 +71,13 @@ class _StreamingBase:
 
     def reset(self) -> None:
         """Start a new stream: forget the previous frame, the frame size and the tracks."""
-        if self._stream is not None:
-            self._stream.close()
-        self._stream = None
-        self._stages = None
-        self._geometry = None
-        self._index = 0
+        with self._in_use:
+            if self._stream is not None:
+                self._stream.close()
+            self._stream = None
+            self._stages = None
+            self._geometry = None
+            self._index = 0
 
     def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
         if self._geometry is None:
@@ -85,15 +90,20 @@ class _StreamingBase:
         return self._geometry
 
     def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
-        if self._stream is None:
-            self._stream = self._backend.open_stream(geometry, variant=self._variant, batch=self._batch,
-                                                     confidence=self.preset.confidence)
-            self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
-                                      path_width=self.path_width, margin=self.margin)
-            self._geometry = geometry
-        outputs = self._stream.run(frames, maps=self.maps)
-        self._index += 1
-        return outputs
+        with self._in_use:
+            if self._stream is None:
+                self._stream = open_guarded_stream(self._backend, geometry, variant=self._variant,
+                                                   batch=self._batch, fallback=self.fallback,
+                                                   confidence=self.preset.confidence)
+                self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
+                                          path_width=self.path_width, margin=self.margin)
+                self._geometry = geometry
+            try:
+                outputs = self._stream.run(frames, maps=self.maps)
+            finally:  # after a fallback, the CPU backend computes (and names) the results
+                self._backend, self._variant = self._stream.backend, self._stream.variant
+            self._index += 1
+            return outputs
 
     def _result(self, out: StepOutputs, stream: int = 0) -> Result:
         found = self._stages(out, stream)
@@ -144,6 +154,15 @@ class Detector(_StreamingBase):
         None: in frames only).
     path_width, margin : float, keyword-only
         Steering settings of :func:`bbme.steer` (defaults 0.3 and 0).
+    fallback : None or "cpu", keyword-only
+        What a device fault mid-stream does (see
+        :mod:`bbme.backends.fallback`): ``None`` (default) raises
+        :class:`~bbme.backends.fallback.DeviceFaultError` naming the backend
+        and the frame; ``"cpu"`` continues on a CPU backend from the previous
+        frame, with one warning, and stays there.
+
+    A detector takes one call at a time: used from a second thread while a
+    call runs, it raises :class:`~bbme.exclusive.ConcurrentUseError`.
 
     Examples
     --------
@@ -154,10 +173,12 @@ class Detector(_StreamingBase):
 
     def __init__(self, *, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 2,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
+                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0,
+                 fallback: str | None = None):
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=1, fps=fps, path_width=path_width, margin=margin)
+                         maps=maps, batch=1, fps=fps, path_width=path_width, margin=margin,
+                         fallback=fallback)
 
     def process(self, frame: np.ndarray) -> Result | None:
         """Process the next frame.
@@ -191,11 +212,13 @@ class BatchDetector(_StreamingBase):
 
     def __init__(self, *, streams: int, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16,
                  scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
-                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0):
+                 maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0,
+                 fallback: str | None = None):
         streams = check_int("streams", streams, minimum=1)
         super().__init__(preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                          min_column_blocks=min_column_blocks, backend=backend, variant=variant,
-                         maps=maps, batch=streams, fps=fps, path_width=path_width, margin=margin)
+                         maps=maps, batch=streams, fps=fps, path_width=path_width, margin=margin,
+                         fallback=fallback)
 
     @property
     def streams(self) -> int:

@@ -25,7 +25,7 @@ from bbme.render import panel_shape
 from bbme.synthetic import SyntheticClip
 from bbme.video import VideoFileWriter
 
-from conftest import SHARED_DATA, read_video
+from conftest import read_video, skip_without_data
 
 DECISIONS = {"straight", "left", "right", "stop"}
 
@@ -88,11 +88,7 @@ def clip_pngs(tmp_path_factory, clip_frames):
 
 
 def shared(relative: str) -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"real clips not available: {SHARED_DATA} is absent (the shared data folder beside the repo)")
-    if not (SHARED_DATA / relative.split("%")[0]).exists():
-        pytest.skip(f"{relative} is absent from {SHARED_DATA}")
-    return SHARED_DATA / relative
+    return skip_without_data(relative)
 
 
 # -- demo --------------------------------------------------------------------
@@ -203,9 +199,7 @@ def test_detect_real_clips(tmp_path, relative, max_frames, frames, size):
 def test_lucia_walker_is_found_where_the_annotation_is(tmp_path):
     """On DAVIS 'lucia' the detector's boxes overlap the annotated walker in most frames."""
     pattern = shared("davis2016/JPEGImages/480p/lucia/%05d.jpg")
-    masks = SHARED_DATA / "davis2016/Annotations/480p/lucia"
-    if not masks.is_dir():
-        pytest.skip(f"annotations absent: {masks}")
+    masks = shared("davis2016/Annotations/480p/lucia")
     js = tmp_path / "f.jsonl"
     run = bbme_command("detect", pattern, "--backend", "numpy", "--max-frames", 20, "--json", js)
     assert run.returncode == 0, run.stderr
@@ -300,12 +294,18 @@ def test_ctrl_c_stops_cleanly(tmp_path, clip_frames):
          "--out", str(out), "--panels", str(panels), "--json", str(js)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    def lines_so_far() -> int:
+        # Until the run ends the JSON lines go to a hidden partial file beside f.jsonl.
+        partial = [p for p in tmp_path.iterdir() if p.name.startswith(".f.jsonl.")]
+        return len(partial[0].read_text().splitlines()) if partial else 0
+
     try:
         deadline = time.monotonic() + 60
-        while not (js.exists() and len(js.read_text().splitlines()) >= 5):
+        while lines_so_far() < 5:
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no progress within 60 s"
             time.sleep(0.05)
+        assert not js.exists() and not out.exists()
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
@@ -319,6 +319,7 @@ def test_ctrl_c_stops_cleanly(tmp_path, clip_frames):
     assert [r["frame"] for r in records] == list(range(1, len(records) + 1))
     assert len(read_video(out)) == len(read_video(panels)) == len(records)
     assert f"{len(records)} frames on numpy" in stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.jsonl", "long.mp4", "out.mp4", "panels.mp4"]
 
 
 # -- backends, progress --------------------------------------------------------

@@ -177,8 +177,9 @@ def first_frames(sequence: Sequence, frames: int) -> Sequence:
                     camera=sequence.camera, info={**sequence.info, "first_frames": frames})
 
 
-def _detector(config: Configuration) -> Detector:
-    options = {"maps": False, **config.detector}  # only the boxes are scored
+def _detector(config: Configuration, *, fps: float | None, path_width: float, margin: float) -> Detector:
+    # Only the boxes are scored; the detector steers with the harness's own settings, and knows the frame rate.
+    options = {"maps": False, "fps": fps, "path_width": path_width, "margin": margin, **config.detector}
     try:
         return Detector(**options)
     except (TypeError, ValueError) as exc:
@@ -194,7 +195,7 @@ def _process(detector: Detector, frame, sequence: Sequence, index: int):
 
 def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, margin: float, min_iou: float,
              bar) -> Run:
-    detector = _detector(config)
+    detector = _detector(config, fps=sequence.fps, path_width=path_width, margin=margin)
     records: list[FrameRecord] = []
     delivered = 0
     width = 0
@@ -291,7 +292,8 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
     if isinstance(min_iou, bool) or not isinstance(min_iou, (int, float)) or not 0 < min_iou <= 1:
         raise ValueError(f"min_iou must be in (0, 1], got {min_iou!r}")
     for config in configs.values():
-        _detector(config).reset()  # a configuration that cannot be made fails before any run
+        # A configuration that cannot be made fails before any run.
+        _detector(config, fps=None, path_width=path_width, margin=margin).reset()
     total = len(configs) * sum(s.frame_count for s in sequences)
     runs = []
     with tqdm(total=total, unit="frame", disable=not progress, leave=False, dynamic_ncols=True) as bar:

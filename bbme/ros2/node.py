@@ -119,9 +119,8 @@ class DetectorNode(Node):
         return values
 
     def _make_detector(self) -> Detector:
-        kwargs = {spec.name: self.options[spec.name] for spec in detector_parameters()}
-        if "variant" in kwargs and kwargs["variant"] == "":
-            kwargs["variant"] = None
+        kwargs = {spec.name: None if spec.none_as_empty and self.options[spec.name] == "" else self.options[spec.name]
+                  for spec in detector_parameters()}
         kwargs["fps"] = float(self.options["fps"]) or None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

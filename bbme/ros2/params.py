@@ -30,6 +30,8 @@ class ParameterSpec:
     name: str
     default: object
     description: str
+    #: The Python default is None, which the empty string stands for here.
+    none_as_empty: bool = False
 
 
 def _descriptions(doc: str) -> dict[str, str]:
@@ -60,7 +62,7 @@ def detector_parameters() -> list[ParameterSpec]:
         description = described.get(name, f"bbme.Detector's {name}")
         if parameter.default is None:
             description += " The empty string stands for None."
-        specs.append(ParameterSpec(name, default, description))
+        specs.append(ParameterSpec(name, default, description, none_as_empty=parameter.default is None))
     return specs
 
 

@@ -32,6 +32,9 @@ MAD_TO_SIGMA = 1.4826
 #: A fit of n terms needs this many confident blocks per term, else fewer terms are fitted.
 BLOCKS_PER_TERM = 10
 ITERATIONS = 10
+#: Coefficients (pixels) that move less than this between iterations have converged: far below
+#: the half pixel by which integer motions are off anyway.
+TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -75,8 +78,18 @@ def _design(grid_height: int, grid_width: int) -> np.ndarray:
     return design
 
 
+def _median(values: np.ndarray) -> float:
+    """The median of a non-empty 1-D array (``np.median`` without its generality, which costs more here)."""
+    n = values.size
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    low, high = np.partition(values, (half - 1, half))[half - 1:half + 1]
+    return float(low + high) / 2
+
+
 def _spread(residuals: np.ndarray, floor: float) -> float:
-    return max(MAD_TO_SIGMA * float(np.median(np.abs(residuals))), floor)
+    return max(MAD_TO_SIGMA * _median(np.abs(residuals)), floor)
 
 
 def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int, spread_floor: float,
@@ -111,7 +124,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     terms = max(t for t in (1, 3, 5) if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
     a, u = design[used, :terms], values[used]
     p = np.zeros(terms)
-    p[0] = float(np.median(u))
+    p[0] = _median(u)
     for _ in range(ITERATIONS):
         residuals = u - a @ p
         z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
@@ -120,10 +133,10 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
             break
         weighted = a.T * weights
         updated = np.linalg.solve(weighted @ a + 1e-9 * np.eye(terms), weighted @ u)
-        if np.max(np.abs(updated - p)) < 1e-4:
-            p = updated
-            break
+        converged = np.max(np.abs(updated - p)) < TOLERANCE
         p = updated
+        if converged:
+            break
     residuals = u - a @ p
     spread = _spread(residuals, spread_floor)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from ..result import Obstacle
 
 __all__ = ["moving_regions"]
 
-_EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=bool)
+_EIGHT_NEIGHBOURS = np.ones((3, 3), dtype=np.uint8)
 
 
 def moving_regions(mask: np.ndarray, *, block_size: int, scale: int, min_blocks: int,
@@ -37,20 +37,24 @@ def moving_regions(mask: np.ndarray, *, block_size: int, scale: int, min_blocks:
     """
     if not mask.any():
         return []
-    grown = ndimage.binary_dilation(mask, _EIGHT_NEIGHBOURS, iterations=bridge) if bridge else mask
-    labels, _ = ndimage.label(grown, _EIGHT_NEIGHBOURS)
+    blocks = mask.astype(np.uint8)
+    # OpenCV's dilation leaves the border alone (no block beyond the grid), as a binary dilation does.
+    grown = cv2.dilate(blocks, _EIGHT_NEIGHBOURS, iterations=bridge, borderType=cv2.BORDER_CONSTANT,
+                       borderValue=0) if bridge else blocks
+    _, labels = cv2.connectedComponents(grown, connectivity=8, ltype=cv2.CV_32S)
+    rows, cols = np.nonzero(mask)
+    members = labels[rows, cols]
+    counts = np.bincount(members)
     cell = block_size * scale
     obstacles = []
-    for index, window in enumerate(ndimage.find_objects(labels), start=1):
-        members = (labels[window] == index) & mask[window]
-        count = int(members.sum())
-        if count < min_blocks:
-            continue
-        rows, cols = np.nonzero(members)
-        y0, x0 = window[0].start, window[1].start
+    for index in np.flatnonzero(counts >= min_blocks):
+        if index == 0:
+            continue  # the background label; moving blocks never carry it
+        mine = members == index
+        r, c = rows[mine], cols[mine]
         obstacles.append(Obstacle(
-            x0=int(x0 + cols.min()) * cell, y0=int(y0 + rows.min()) * cell,
-            x1=int(x0 + cols.max() + 1) * cell, y1=int(y0 + rows.max() + 1) * cell, blocks=count,
+            x0=int(c.min()) * cell, y0=int(r.min()) * cell,
+            x1=int(c.max() + 1) * cell, y1=int(r.max() + 1) * cell, blocks=int(counts[index]),
         ))
     obstacles.sort(key=lambda o: (-o.area, o.x0))
     return obstacles
