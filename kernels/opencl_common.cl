@@ -9,6 +9,11 @@
  *   SEARCH_EXTENT             min(R, PROC_W - S): no offset beyond it fits in the frame
  *   GRID_H, GRID_W            block grid
  *   BINS                      histogram bins, R + 1
+ *   MAPS_PLANES               int32 planes of a stream's grid maps: 4, or 6 for a confidence stream
+ *
+ * A confidence stream (docs/ALGORITHM.md steps 4b and 4c) also defines CONFIDENCE, and
+ * RANK_BITS and WIDE_KEYS for its packed search keys (see below); the code for it is compiled
+ * for confidence streams only.
  *
  * Besides the macros and the tie-break helpers it holds the per-row preprocessing and the
  * serial reduction of CPU devices, which both opencl_pipeline.cl and the whole-frame kernel of
@@ -30,6 +35,19 @@
 #define SMALL_TOP (SMALL_PROJECTION + GRID_W)
 #define SMALL_BOTTOM (SMALL_TOP + GRID_W)
 #define SMALL_SIZE (SMALL_BOTTOM + GRID_W)
+
+/* The grid maps of every stream in one buffer, so that they come back in one read: per stream
+ * MAPS_PLANES planes of GRID_SIZE int32 (motion, cost, mask, motion image, then for a
+ * confidence stream the runner-up cost and the texture); MAP_AT(b, plane, i) indexes block i
+ * (by * GRID_W + bx) of plane `plane` of stream b. */
+#define PLANE_MOTION 0
+#define PLANE_COST 1
+#define PLANE_MASK 2
+#define PLANE_IMAGE 3
+#define PLANE_SECOND 4
+#define PLANE_TEXTURE 5
+#define MAPS_STRIDE ((size_t)MAPS_PLANES * GRID_SIZE)
+#define MAP_AT(b, plane, i) ((size_t)(b) * MAPS_STRIDE + (size_t)(plane) * GRID_SIZE + (size_t)(i))
 
 /* Tie-break rank of a motion (bbme.reference.motion_rank): 0, -1, +1, -2, +2 ... -> 0, 1, 2, 3, 4 ... */
 int motion_rank(int m) { return m >= 0 ? 2 * m : -2 * m - 1; }
@@ -140,13 +158,11 @@ void preprocess_row(__global const uchar *restrict frames, __global uchar *restr
 /* Steps 5-8 of stream b by one work-item, for CPU devices: the grid is small beside the search,
  * so one core walks it in microseconds, less than the launches and the local-memory atomics of
  * the work-group kernels of opencl_pipeline.cl cost there. */
-void reduce_serial(__global const int *restrict motion, __global uchar *restrict motion_image,
-                   __global uchar *restrict mask, __global int *restrict small, int b)
+void reduce_serial(__global int *restrict maps, __global int *restrict small, int b)
 {
-    const size_t first = b * (size_t)GRID_SIZE;
-    __global const int *field = motion + first;
-    __global uchar *image = motion_image + first;
-    __global uchar *masked = mask + first;
+    __global const int *field = maps + MAP_AT(b, PLANE_MOTION, 0);
+    __global int *image = maps + MAP_AT(b, PLANE_IMAGE, 0);
+    __global int *masked = maps + MAP_AT(b, PLANE_MASK, 0);
     __global int *rec = small + b * SMALL_SIZE;
 
     for (int i = 0; i < BINS; ++i)
@@ -155,7 +171,7 @@ void reduce_serial(__global const int *restrict motion, __global uchar *restrict
         const int magnitude = abs(field[i]);
         ++rec[magnitude];
 #if SEARCH_RANGE > 0
-        image[i] = (uchar)(magnitude * 255 / SEARCH_RANGE);
+        image[i] = magnitude * 255 / SEARCH_RANGE;
 #else
         image[i] = 0;
 #endif
@@ -184,3 +200,108 @@ void reduce_serial(__global const int *restrict motion, __global uchar *restrict
             }
         }
 }
+
+/* The total of the lanes of a vector of 16-bit sums that fit 16 bits together. */
+uint total_of_lanes8(ushort8 sums)
+{
+    const ushort4 four = sums.lo + sums.hi;
+    const ushort2 two = four.lo + four.hi;
+    return (uint)two.x + two.y;
+}
+
+uint total_of_lanes16(ushort16 sums)
+{
+    const ushort8 eight = sums.lo + sums.hi;
+    return total_of_lanes8(eight);
+}
+
+#ifdef CONFIDENCE
+/* ---- Match confidence (docs/ALGORITHM.md steps 4b and 4c), for confidence streams only ---- */
+
+/* Step 4b's "no candidate more than one pixel from the winner" (bbme.reference.NO_RUNNER_UP). */
+#define NO_RUNNER_UP INT_MAX
+
+/* Packed search keys: (SAD << RANK_BITS) | rank, RANK_BITS the bit length of 2 * SEARCH_EXTENT,
+ * so that of two candidates the smaller key is the one the search prefers, the smaller
+ * (SAD, rank). 32-bit keys where the largest one stays below UINT_MAX, else 64-bit (WIDE_KEYS);
+ * the all-ones key, above every real one, stands for "no candidate". Keys of distinct
+ * candidates differ (their ranks do), so every ordering below is strict and exact. */
+#if WIDE_KEYS
+typedef ulong search_key;
+#define KEY_NONE ULONG_MAX
+#else
+typedef uint search_key;
+#define KEY_NONE UINT_MAX
+#endif
+#define RANK_MASK ((((search_key)1) << RANK_BITS) - 1)
+
+search_key make_key(uint sad, uint rank) { return ((search_key)sad << RANK_BITS) | rank; }
+uint key_sad(search_key key) { return (uint)(key >> RANK_BITS); }
+int key_motion(search_key key) { return motion_of_rank((int)(key & RANK_MASK)); }
+
+/* Insert key into top[0] < top[1] < top[2] < top[3], the four smallest keys so far; branch-free:
+ * each place takes the larger of the key and the place above it, unless that is larger still. */
+void keep_four(search_key *top, search_key key)
+{
+    top[3] = min(top[3], max(top[2], key));
+    top[2] = min(top[2], max(top[1], key));
+    top[1] = min(top[1], max(top[0], key));
+    top[0] = min(top[0], key);
+}
+
+/* Step 4b from a block's four best keys, best first: the SAD of the first whose motion lies more
+ * than one pixel from the winner's. Every candidate better than the best such one is the winner
+ * or one of its two neighbours, so the best such one is among the four (ALGORITHM.md 4b). */
+int runner_up_of_four(const search_key *top)
+{
+    const int winner = key_motion(top[0]);
+    for (int k = 1; k < 4; ++k)
+        if (top[k] != KEY_NONE && abs(key_motion(top[k]) - winner) > 1)
+            return (int)key_sad(top[k]);
+    return NO_RUNNER_UP;
+}
+
+/* Motion, cost and runner-up of block i of stream b from its four best keys. */
+void store_four(__global int *maps, int b, int i, const search_key *top)
+{
+    maps[MAP_AT(b, PLANE_MOTION, i)] = key_motion(top[0]);
+    maps[MAP_AT(b, PLANE_COST, i)] = (int)key_sad(top[0]);
+    maps[MAP_AT(b, PLANE_SECOND, i)] = runner_up_of_four(top);
+}
+
+/* Step 4c for the block whose top-left pixel is at `block` (rows PITCH apart): the sum over its
+ * rows of |p[x + 1] - p[x]| for its S - 1 pairs of adjacent pixels. For S = 8 and 16 a row is one
+ * vector compared with itself shifted by one lane; its last lane meets itself, adding 0. */
+uint block_texture(__global const uchar *block)
+{
+#if BLOCK_SIZE == 8
+    ushort8 sums = (ushort8)(0);
+    for (int r = 0; r < BLOCK_SIZE; ++r) {
+        const uchar8 a = LOAD8(0, block + r * PITCH), next = a.s12345677;
+        sums += convert_ushort8((a > next ? a : next) - (a > next ? next : a));
+    }
+    return total_of_lanes8(sums);
+#elif BLOCK_SIZE == 16
+    ushort16 sums = (ushort16)(0);
+    for (int r = 0; r < BLOCK_SIZE; ++r) {
+        const uchar16 a = LOAD16(0, block + r * PITCH), next = a.s123456789abcdeff;
+        sums += convert_ushort16((a > next ? a : next) - (a > next ? next : a));
+    }
+    return total_of_lanes16(sums);
+#else
+    uint sum = 0;
+    for (int r = 0; r < BLOCK_SIZE; ++r)
+        for (int i = 0; i + 1 < BLOCK_SIZE; ++i)
+            sum += pixel_difference(block[r * PITCH + i + 1], block[r * PITCH + i]);
+    return sum;
+#endif
+}
+
+/* The texture of every block of block row by of stream b of a processed frame. */
+void texture_row(__global const uchar *restrict processed, __global int *restrict maps, int by, int b)
+{
+    __global const uchar *row = processed + b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
+    for (int bx = 0; bx < GRID_W; ++bx)
+        maps[MAP_AT(b, PLANE_TEXTURE, by * GRID_W + bx)] = (int)block_texture(row + bx * BLOCK_SIZE);
+}
+#endif

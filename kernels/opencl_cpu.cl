@@ -17,6 +17,16 @@
  *           candidate instead of S * S per 16, for the few that would leave a vector mostly
  *           empty (the last of the 2R + 1 = 16 k + 1 candidates of R = 8 k)
  * NDRange of match_cpu: (ceil(GRID_W / BLOCKS_PER_ITEM) rounded up, GRID_H, batch).
+ *
+ * A confidence stream (CONFIDENCE) keeps packed keys (SAD, rank) instead (see
+ * opencl_common.cl): per lane the two smallest of the lane's candidates, in uint8 (ulong8 for
+ * WIDE_KEYS) vectors, and for the candidates searched by rows a scalar top four. Lane l holds
+ * candidates j = l, l + 8, l + 16, ...; three consecutive candidates never share a lane, so the
+ * best candidate more than one pixel from the winner (the runner-up of step 4b) has at most one
+ * better candidate in its lane (the one of the winner and its two neighbours that shares it) and
+ * is among that lane's two, or, searched by rows, among the four there (at most three are
+ * better). The winner is the least key of all; the runner-up the least SAD, among all the keys
+ * kept, of those more than one pixel from it: exactly the reference's.
  */
 
 /* Vectors are at most 256 bits wide: with AVX2, PoCL passes wider ones to its built-ins badly. */
@@ -32,31 +42,19 @@
 uchar16 abs_difference(uchar16 a, uchar16 b) { return (a > b ? a : b) - (a > b ? b : a); }
 
 #if ROW_CANDIDATES
+/* Each lane of the row sums holds at most S * 255, and their total fits 16 bits. */
 #if BLOCK_SIZE == 8
 typedef uchar8 block_row;
 typedef ushort8 block_row_sums;
 #define LOAD_ROW(p) LOAD8(0, p)
 #define CONVERT_ROW_SUMS convert_ushort8
-/* The total of the lanes; each lane holds at most 8 * 255, so the sums fit 16 bits. */
-uint row_total(ushort8 sums)
-{
-    const ushort4 four = sums.lo + sums.hi;
-    const ushort2 two = four.lo + four.hi;
-    return (uint)two.x + two.y;
-}
+#define row_total total_of_lanes8
 #elif BLOCK_SIZE == 16
 typedef uchar16 block_row;
 typedef ushort16 block_row_sums;
 #define LOAD_ROW(p) LOAD16(0, p)
 #define CONVERT_ROW_SUMS convert_ushort16
-/* The total of the lanes; each lane holds at most 16 * 255, so the partial sums fit 16 bits. */
-uint row_total(ushort16 sums)
-{
-    const ushort8 eight = sums.lo + sums.hi;
-    const ushort4 four = eight.lo + eight.hi;
-    const ushort2 two = four.lo + four.hi;
-    return (uint)two.x + two.y;
-}
+#define row_total total_of_lanes16
 #else
 #error "ROW_CANDIDATES needs BLOCK_SIZE 8 or 16"
 #endif
@@ -79,10 +77,62 @@ void keep_better(uint8 sad, int first_j, int first_fit, int last_fit, uint8 *bes
     *best_rank = wins ? rank : *best_rank;
 }
 
+#ifdef CONFIDENCE
+/* Eight packed keys (opencl_common.cl), one per lane, and the lane masks that select among them. */
+#if WIDE_KEYS
+typedef ulong8 search_keys8;
+typedef ulong4 search_key4;
+typedef ulong2 search_key2;
+#define CONVERT_KEYS8 convert_ulong8
+#define KEY_LANES8(mask) convert_long8(mask)
+#else
+typedef uint8 search_keys8;
+typedef uint4 search_key4;
+typedef uint2 search_key2;
+#define CONVERT_KEYS8 convert_uint8
+#define KEY_LANES8(mask) (mask)
+#endif
+
+/* Lane by lane, keep the two smallest keys of the lane's candidates: candidate j = first_j + lane
+ * (its SAD in sad) enters where it fits in the frame; first < second per lane. */
+void keep_two(uint8 sad, int first_j, int first_fit, int last_fit, search_keys8 *first, search_keys8 *second)
+{
+    const int8 j = (int8)(first_j) + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+    const int8 m = (int8)(SEARCH_EXTENT) - j; /* motion = -d */
+    const uint8 rank = as_uint8(m >= 0 ? 2 * m : -2 * m - 1);
+    const int8 fits = (j >= first_fit) & (j <= last_fit);
+    const search_keys8 key = select((search_keys8)(KEY_NONE), (CONVERT_KEYS8(sad) << RANK_BITS) | CONVERT_KEYS8(rank),
+                                    KEY_LANES8(fits));
+    *second = min(*second, max(*first, key));
+    *first = min(*first, key);
+}
+
+/* The least of eight keys. */
+search_key least_key8(search_keys8 keys)
+{
+    const search_key4 four = min(keys.lo, keys.hi);
+    const search_key2 two = min(four.lo, four.hi);
+    return min(two.x, two.y);
+}
+
+/* The least SAD among the keys more than one pixel from the winner's motion (UINT_MAX if none). */
+uint least_far_sad8(search_keys8 keys, int winner_motion)
+{
+    const int8 rank = convert_int8(keys & (search_keys8)(RANK_MASK));
+    const int8 magnitude = (rank + 1) >> 1;
+    const int8 m = (rank & 1) != 0 ? -magnitude : magnitude; /* motion_of_rank() lane by lane */
+    const int8 far = (convert_int8(abs(m - (int8)(winner_motion))) > 1)
+                     & convert_int8(keys != (search_keys8)(KEY_NONE));
+    const uint8 sad = select((uint8)(UINT_MAX), convert_uint8(keys >> RANK_BITS), far);
+    const uint4 four = min(sad.lo, sad.hi);
+    const uint2 two = min(four.lo, four.hi);
+    return min(two.x, two.y);
+}
+#endif
+
 /* Search blocks bx_first .. bx_end - 1 of block row by of stream b. */
 void search_blocks(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                   __global int *restrict motion, __global int *restrict cost, int bx_first, int bx_end,
-                   int by, int b)
+                   __global int *restrict maps, int bx_first, int bx_end, int by, int b)
 {
     const size_t row0 = b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
 
@@ -94,7 +144,13 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
         const int first_fit = x0 < SEARCH_EXTENT ? SEARCH_EXTENT - x0 : 0;
         const int last_fit = PROC_W - BLOCK_SIZE - x0 < SEARCH_EXTENT ? PROC_W - BLOCK_SIZE - x0 + SEARCH_EXTENT
                                                                       : CANDIDATES - 1;
+#ifdef CONFIDENCE
+        search_keys8 first_keys = (search_keys8)(KEY_NONE), second_keys = (search_keys8)(KEY_NONE);
+#define KEEP(sad8, first_j) keep_two(sad8, first_j, first_fit, last_fit, &first_keys, &second_keys)
+#else
         uint8 best_sad = (uint8)(UINT_MAX), best_rank = (uint8)(UINT_MAX);
+#define KEEP(sad8, first_j) keep_better(sad8, first_j, first_fit, last_fit, &best_sad, &best_rank)
+#endif
         for (int c = 0; c < CHUNKS; ++c) {
 #if WIDE_SUMS
             uint8 sums_lo[CHUNK], sums_hi[CHUNK];
@@ -131,14 +187,19 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
             for (int k = 0; k < CHUNK; ++k) {
                 const int first_j = (c * CHUNK + k) * 16;
 #if WIDE_SUMS
-                keep_better(sums_lo[k], first_j, first_fit, last_fit, &best_sad, &best_rank);
-                keep_better(sums_hi[k], first_j + 8, first_fit, last_fit, &best_sad, &best_rank);
+                KEEP(sums_lo[k], first_j);
+                KEEP(sums_hi[k], first_j + 8);
 #else
-                keep_better(convert_uint8(sums[k].lo), first_j, first_fit, last_fit, &best_sad, &best_rank);
-                keep_better(convert_uint8(sums[k].hi), first_j + 8, first_fit, last_fit, &best_sad, &best_rank);
+                KEEP(convert_uint8(sums[k].lo), first_j);
+                KEEP(convert_uint8(sums[k].hi), first_j + 8);
 #endif
             }
         }
+#undef KEEP
+        const int i = by * GRID_W + bx;
+#ifdef CONFIDENCE
+        search_key tail[4] = {KEY_NONE, KEY_NONE, KEY_NONE, KEY_NONE};
+#else
         /* The best of the 8 lanes, in (SAD, rank) order. */
         const int4 w4 = (best_sad.hi < best_sad.lo) | ((best_sad.hi == best_sad.lo) & (best_rank.hi < best_rank.lo));
         const uint4 sad4 = w4 ? best_sad.hi : best_sad.lo, rank4 = w4 ? best_rank.hi : best_rank.lo;
@@ -146,6 +207,7 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
         const uint2 sad2 = w2 ? sad4.hi : sad4.lo, rank2 = w2 ? rank4.hi : rank4.lo;
         const bool w1 = sad2.y < sad2.x || (sad2.y == sad2.x && rank2.y < rank2.x);
         uint sad = w1 ? sad2.y : sad2.x, rank = w1 ? rank2.y : rank2.x;
+#endif
 #if ROW_CANDIDATES
         for (int j = ROW_FIRST; j < CANDIDATES; ++j) {
             if (j < first_fit || j > last_fit)
@@ -157,38 +219,57 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
                 sums += CONVERT_ROW_SUMS((a > c ? a : c) - (a > c ? c : a));
             }
             const uint candidate_sad = row_total(sums), candidate_rank = (uint)motion_rank(SEARCH_EXTENT - j);
+#ifdef CONFIDENCE
+            keep_four(tail, make_key(candidate_sad, candidate_rank));
+#else
             if (candidate_sad < sad || (candidate_sad == sad && candidate_rank < rank)) {
                 sad = candidate_sad;
                 rank = candidate_rank;
             }
+#endif
         }
 #endif
-        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
-        motion[at] = motion_of_rank((int)rank);
-        cost[at] = (int)sad;
+#ifdef CONFIDENCE
+        const search_key winner = min(least_key8(first_keys), tail[0]);
+        const int winner_motion = key_motion(winner);
+        uint second = min(least_far_sad8(first_keys, winner_motion), least_far_sad8(second_keys, winner_motion));
+        for (int k = 0; k < 4; ++k)
+            if (tail[k] != KEY_NONE && abs(key_motion(tail[k]) - winner_motion) > 1)
+                second = min(second, key_sad(tail[k]));
+        maps[MAP_AT(b, PLANE_MOTION, i)] = winner_motion;
+        maps[MAP_AT(b, PLANE_COST, i)] = (int)key_sad(winner);
+        maps[MAP_AT(b, PLANE_SECOND, i)] = second == UINT_MAX ? NO_RUNNER_UP : (int)second;
+#else
+        maps[MAP_AT(b, PLANE_MOTION, i)] = motion_of_rank((int)rank);
+        maps[MAP_AT(b, PLANE_COST, i)] = (int)sad;
+#endif
     }
 }
 
 __kernel void match_cpu(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                        __global int *restrict motion, __global int *restrict cost)
+                        __global int *restrict maps)
 {
     const int bx_first = get_global_id(0) * BLOCKS_PER_ITEM;
-    search_blocks(prev, cur, motion, cost, bx_first, min(bx_first + BLOCKS_PER_ITEM, GRID_W), get_global_id(1),
+    search_blocks(prev, cur, maps, bx_first, min(bx_first + BLOCKS_PER_ITEM, GRID_W), get_global_id(1),
                   get_global_id(2));
 }
 
 /* Steps 1-4 in one launch (CPU devices): each work-item greys and downscales the BLOCK_SIZE
- * rows of its block row into cur, then searches the row's blocks. Every pixel of cur it reads
- * it wrote itself, so work-items need no synchronisation; one launch instead of two saves a
- * wake-up of the device's threads, and the rows are still in cache when they are searched.
+ * rows of its block row into cur, then searches the row's blocks (and, for a confidence
+ * stream, takes their texture first). Every pixel of cur it reads it wrote itself, so
+ * work-items need no synchronisation; one launch instead of two saves a wake-up of the
+ * device's threads, and the rows are still in cache when they are searched.
  * NDRange: (GRID_H, batch). */
 __kernel void frame_cpu(__global const uchar *restrict frames, __global const uchar *restrict prev,
-                        __global uchar *restrict cur, __global int *restrict motion, __global int *restrict cost)
+                        __global uchar *restrict cur, __global int *restrict maps)
 {
     const int by = get_global_id(0), b = get_global_id(1);
     if (by >= GRID_H)
         return;
     for (int r = 0; r < BLOCK_SIZE; ++r)
         preprocess_row(frames, cur, by * BLOCK_SIZE + r, b);
-    search_blocks(prev, cur, motion, cost, 0, GRID_W, by, b);
+#ifdef CONFIDENCE
+    texture_row(cur, maps, by, b);
+#endif
+    search_blocks(prev, cur, maps, 0, GRID_W, by, b);
 }

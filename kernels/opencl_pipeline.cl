@@ -1,5 +1,6 @@
-/* Steps 1-2 (grey + downscale) and 5-8 (histogram, threshold, mask, projection) for every
- * match variant. Every kernel's last NDRange dimension is the stream of the batch.
+/* Steps 1-2 (grey + downscale), 5-8 (histogram, threshold, mask, projection) and, for
+ * confidence streams, 4c (texture) for every match variant. Every kernel's last NDRange
+ * dimension is the stream of the batch.
  */
 
 /* Grey and box-downscale the input frames into a processed buffer, one output pixel per
@@ -56,8 +57,7 @@ __kernel void reduce_clear(__global int *restrict small)
  * Each work-group counts its tile of blocks in local memory, then adds each non-empty bin
  * to the stream's histogram with one global atomic.
  * NDRange: (GRID_W rounded up, GRID_H rounded up, batch), local (TILE_X, TILE_Y, 1). */
-__kernel void reduce_histogram(__global const int *restrict motion, __global uchar *restrict motion_image,
-                               __global int *restrict small)
+__kernel void reduce_histogram(__global int *restrict maps, __global int *restrict small)
 {
     /* |motion| <= SEARCH_EXTENT, so only SEARCH_EXTENT + 1 bins can be hit; the rest stay 0. */
     __local int counts[SEARCH_EXTENT + 1];
@@ -68,13 +68,13 @@ __kernel void reduce_histogram(__global const int *restrict motion, __global uch
         counts[i] = 0;
     barrier(CLK_LOCAL_MEM_FENCE);
     if (bx < GRID_W && by < GRID_H) {
-        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
-        const int magnitude = abs(motion[at]);
+        const int i = by * GRID_W + bx;
+        const int magnitude = abs(maps[MAP_AT(b, PLANE_MOTION, i)]);
         atomic_inc(&counts[magnitude]);
 #if SEARCH_RANGE > 0
-        motion_image[at] = (uchar)(magnitude * 255 / SEARCH_RANGE);
+        maps[MAP_AT(b, PLANE_IMAGE, i)] = magnitude * 255 / SEARCH_RANGE;
 #else
-        motion_image[at] = 0;
+        maps[MAP_AT(b, PLANE_IMAGE, i)] = 0;
 #endif
     }
     barrier(CLK_LOCAL_MEM_FENCE);
@@ -120,8 +120,7 @@ __kernel void reduce_threshold(__global int *restrict small)
  * masked row and one past the last. Partial results per work-group column in local
  * memory, then one global atomic per column and quantity.
  * NDRange: (GRID_W rounded up, GRID_H rounded up, batch), local (TILE_X, TILE_Y, 1). */
-__kernel void reduce_mask(__global const int *restrict motion, __global uchar *restrict mask,
-                          __global int *restrict small)
+__kernel void reduce_mask(__global int *restrict maps, __global int *restrict small)
 {
     __local int column_count[TILE_X];
     __local int column_top[TILE_X];
@@ -136,9 +135,9 @@ __kernel void reduce_mask(__global const int *restrict motion, __global uchar *r
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     if (bx < GRID_W && by < GRID_H) {
-        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
-        const bool masked = abs(motion[at]) > rec[SMALL_THRESHOLD];
-        mask[at] = masked;
+        const int i = by * GRID_W + bx;
+        const bool masked = abs(maps[MAP_AT(b, PLANE_MOTION, i)]) > rec[SMALL_THRESHOLD];
+        maps[MAP_AT(b, PLANE_MASK, i)] = masked;
         if (masked) {
             atomic_inc(&column_count[lx]);
             atomic_min(&column_top[lx], by);
@@ -155,8 +154,28 @@ __kernel void reduce_mask(__global const int *restrict motion, __global uchar *r
 
 /* Steps 5-8 in one launch for CPU devices, one work-item per stream (reduce_serial()).
  * NDRange: (batch), local (1). */
-__kernel void reduce_stream(__global const int *restrict motion, __global uchar *restrict motion_image,
-                            __global uchar *restrict mask, __global int *restrict small)
+__kernel void reduce_stream(__global int *restrict maps, __global int *restrict small)
 {
-    reduce_serial(motion, motion_image, mask, small, get_global_id(0));
+    reduce_serial(maps, small, get_global_id(0));
 }
+
+#ifdef CONFIDENCE
+/* Step 4c: the texture of every block of the current processed frame, one work-item per block
+ * (GPUs). NDRange: (GRID_W rounded up, GRID_H rounded up, batch). */
+__kernel void texture(__global const uchar *restrict processed, __global int *restrict maps)
+{
+    const int bx = get_global_id(0), by = get_global_id(1), b = get_global_id(2);
+    if (bx >= GRID_W || by >= GRID_H)
+        return;
+    __global const uchar *block = processed + b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD + bx * BLOCK_SIZE;
+    maps[MAP_AT(b, PLANE_TEXTURE, by * GRID_W + bx)] = (int)block_texture(block);
+}
+
+/* texture() for CPU devices: one work-item per block row (texture_row()). NDRange: (GRID_H, batch). */
+__kernel void texture_rows(__global const uchar *restrict processed, __global int *restrict maps)
+{
+    const int by = get_global_id(0);
+    if (by < GRID_H)
+        texture_row(processed, maps, by, get_global_id(1));
+}
+#endif

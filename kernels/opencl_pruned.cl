@@ -7,6 +7,11 @@
  *
  * Block and candidate sums come from strip_sums, computed once per frame: per block row, the
  * prefix sums over x of the column sums of its BLOCK_SIZE rows.
+ *
+ * A confidence stream (CONFIDENCE) keeps the four smallest keys (SAD, rank) instead of the best
+ * alone (see opencl_naive.cl), and both tests are made against the fourth of them: a candidate
+ * is skipped, or its SAD abandoned, only once it cannot be among the four best, so the four
+ * are those of the exhaustive search and so are the winner and the runner-up.
  */
 
 #define SUMS_W (PROC_W + 1)
@@ -48,11 +53,29 @@ uint pruned_sad(__global const uchar *block_pixels, __global const uchar *candid
     return sad;
 }
 
-/* NDRange: (GRID_W rounded up, GRID_H rounded up, batch). `motion` still holds the previous
- * frame's motion field, whose value for this block is searched first as a good guess. */
+#ifdef CONFIDENCE
+/* SAD of the block against the candidate of rank `rank`, or a partial sum whose key already
+ * exceeds `limit` (the fourth best key so far): then the candidate cannot be among the four. */
+uint pruned_sad_key(__global const uchar *block_pixels, __global const uchar *candidate_pixels,
+                    uint rank, search_key limit)
+{
+    uint sad = 0;
+    for (int r = 0; r < BLOCK_SIZE; ++r) {
+        for (int i = 0; i < BLOCK_SIZE; ++i)
+            sad += pixel_difference(block_pixels[r * PITCH + i], candidate_pixels[r * PITCH + i]);
+        if (make_key(sad, rank) > limit)
+            break;
+    }
+    return sad;
+}
+#endif
+
+/* NDRange: (GRID_W rounded up, GRID_H rounded up, batch). The motion plane of `maps` still
+ * holds the previous frame's motion field, whose value for this block is searched first as a
+ * good guess. */
 __kernel void match_pruned(__global const uchar *restrict prev, __global const uchar *restrict cur,
                            __global const uint *restrict prev_sums, __global const uint *restrict cur_sums,
-                           __global int *restrict motion, __global int *restrict cost)
+                           __global int *restrict maps)
 {
     const int bx = get_global_id(0), by = get_global_id(1), b = get_global_id(2);
     if (bx >= GRID_W || by >= GRID_H)
@@ -63,11 +86,27 @@ __kernel void match_pruned(__global const uchar *restrict prev, __global const u
     __global const uchar *block = cur + row0 + x0;
     __global const uint *prev_row_sums = prev_sums + sums_row;
     const uint block_sum = cur_sums[sums_row + x0 + BLOCK_SIZE] - cur_sums[sums_row + x0];
-    const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
+    const int i = by * GRID_W + bx;
 
-    int guess = motion[at];
+    int guess = maps[MAP_AT(b, PLANE_MOTION, i)];
     if (guess < -SEARCH_EXTENT || guess > SEARCH_EXTENT || !offset_fits(x0, -guess))
         guess = 0;
+#ifdef CONFIDENCE
+    search_key top[4] = {KEY_NONE, KEY_NONE, KEY_NONE, KEY_NONE};
+    keep_four(top, make_key(pruned_sad_key(block, prev + row0 + x0 - guess, motion_rank(guess), KEY_NONE),
+                            motion_rank(guess)));
+    for (int rank = 0; rank < CANDIDATES; ++rank) {
+        const int m = motion_of_rank(rank), d = -m;
+        if (m == guess || !offset_fits(x0, d))
+            continue;
+        const uint bound = pixel_difference(block_sum, prev_row_sums[x0 + d + BLOCK_SIZE] - prev_row_sums[x0 + d]);
+        if (make_key(bound, rank) > top[3])
+            continue;
+        /* An abandoned partial sum's key exceeds top[3]: inserting it changes nothing. */
+        keep_four(top, make_key(pruned_sad_key(block, prev + row0 + x0 + d, rank, top[3]), rank));
+    }
+    store_four(maps, b, i, top);
+#else
     uint best_rank = motion_rank(guess);
     uint best_sad = pruned_sad(block, prev + row0 + x0 - guess, best_rank, UINT_MAX, UINT_MAX);
 
@@ -84,6 +123,7 @@ __kernel void match_pruned(__global const uchar *restrict prev, __global const u
             best_rank = rank;
         }
     }
-    motion[at] = motion_of_rank((int)best_rank);
-    cost[at] = (int)best_sad;
+    maps[MAP_AT(b, PLANE_MOTION, i)] = motion_of_rank((int)best_rank);
+    maps[MAP_AT(b, PLANE_COST, i)] = (int)best_sad;
+#endif
 }

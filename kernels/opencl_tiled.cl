@@ -7,6 +7,11 @@
  * (SAD, rank) order. Strip columns outside the frame are staged as 0: the candidates that
  * would read them do not fit and are never chosen.
  *
+ * A confidence stream (CONFIDENCE) then runs a second reduction over the same lanes: each lane
+ * takes the least SAD of its candidates (still in partial[]) more than one pixel from the
+ * winner, and a tree of minima over the lanes gives the block's runner-up (step 4b). The
+ * minimum of exact SADs does not depend on the order, so it is the reference's.
+ *
  * Extra defines:
  *   TILE_BLOCKS  blocks per work-group
  *   LANES        work-items per block, a power of two
@@ -22,7 +27,7 @@
 
 __kernel __attribute__((reqd_work_group_size(GROUP, 1, 1)))
 void match_tiled(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                 __global int *restrict motion, __global int *restrict cost)
+                 __global int *restrict maps)
 {
     __local uchar tile[CHUNK_ROWS * TILE_W];
     __local uchar strip[CHUNK_ROWS * STRIP_W];
@@ -96,9 +101,36 @@ void match_tiled(__global const uchar *restrict prev, __global const uchar *rest
         }
         barrier(CLK_LOCAL_MEM_FENCE);
     }
-    if (lane == 0 && bx < GRID_W) {
-        const size_t at = (size_t)b * GRID_SIZE + by * GRID_W + bx;
-        motion[at] = motion_of_rank((int)lane_rank[lid]);
-        cost[at] = (int)lane_sad[lid];
+#ifdef CONFIDENCE
+    /* Every lane reads its block's winner before lane_sad is reused for the runner-up. */
+    const uint winner_sad = lane_sad[block * LANES];
+    const int winner_motion = motion_of_rank((int)lane_rank[block * LANES]);
+    uint far = UINT_MAX;
+    for (int k = 0; k < PER_LANE; ++k) {
+        const int j = lane + k * LANES;
+        const int d = j - SEARCH_EXTENT;
+        if (j < CANDIDATES && offset_fits(x0, d) && abs(-d - winner_motion) > 1)
+            far = min(far, partial[k]);
     }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    lane_sad[lid] = far;
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int step = LANES / 2; step > 0; step >>= 1) {
+        if (lane < step)
+            lane_sad[lid] = min(lane_sad[lid], lane_sad[lid + step]);
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lane == 0 && bx < GRID_W) {
+        const int i = by * GRID_W + bx;
+        maps[MAP_AT(b, PLANE_MOTION, i)] = winner_motion;
+        maps[MAP_AT(b, PLANE_COST, i)] = (int)winner_sad;
+        maps[MAP_AT(b, PLANE_SECOND, i)] = lane_sad[lid] == UINT_MAX ? NO_RUNNER_UP : (int)lane_sad[lid];
+    }
+#else
+    if (lane == 0 && bx < GRID_W) {
+        const int i = by * GRID_W + bx;
+        maps[MAP_AT(b, PLANE_MOTION, i)] = motion_of_rank((int)lane_rank[lid]);
+        maps[MAP_AT(b, PLANE_COST, i)] = (int)lane_sad[lid];
+    }
+#endif
 }

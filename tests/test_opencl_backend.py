@@ -144,7 +144,7 @@ def test_programs_are_cached_per_context_source_and_geometry():
     backend = get_backend(FIRST)
     defines = {"HEIGHT": 16, "WIDTH": 24, "CHANNELS": 1, "SCALE": 1, "PROC_H": 16, "PROC_W": 24,
                "PITCH": 64, "PAD": 0, "BLOCK_SIZE": 8, "SEARCH_RANGE": 3, "SEARCH_EXTENT": 3,
-               "GRID_H": 2, "GRID_W": 3, "BINS": 4}
+               "GRID_H": 2, "GRID_W": 3, "BINS": 4, "MAPS_PLANES": 4}
     first = stream_module.build_program(backend.context, "opencl_naive.cl", defines)
     count = stream_module.cached_program_count(backend.context)
     assert stream_module.build_program(backend.context, "opencl_naive.cl", dict(reversed(defines.items()))) is first

@@ -85,8 +85,7 @@ class CpuStream(OpenCLStream):
         program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
         for current in (0, 1):
             kernel = cl.Kernel(program, "frame_cpu")
-            kernel.set_args(self.frames_buffer, self.processed[1 - current], self.processed[current], self.motion,
-                            self.cost)
+            kernel.set_args(self.frames_buffer, self.processed[1 - current], self.processed[current], self.maps)
             self._whole_frame.append(Launch(kernel, (self.geometry.grid_height, self.batch), (1, 1)))
 
     def launches(self):

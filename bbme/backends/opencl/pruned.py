@@ -29,7 +29,7 @@ class PrunedStream(OpenCLStream):
 
     def match_arguments(self, previous, current):
         return (self.processed[previous], self.processed[current], self.strip_sums[previous],
-                self.strip_sums[current], self.motion, self.cost)
+                self.strip_sums[current], self.maps)
 
     def _build_match(self):
         super()._build_match()

@@ -10,11 +10,17 @@ the stream is opened (nothing is allocated per frame):
 * ``frames``: the uploaded input frames, (batch, H, W[, 3]) uint8;
 * two processed grey buffers, (batch, PROC_H, PITCH) uint8, pixel ``x`` of a
   row at column ``PAD + x``; :meth:`~OpenCLStream.advance` swaps their roles;
-* ``motion`` and ``cost`` (batch, GRID_H, GRID_W) int32, ``mask`` and
-  ``motion_image`` (batch, GRID_H, GRID_W) uint8;
+* ``maps``: the grid maps, (batch, MAPS_PLANES, GRID_H, GRID_W) int32 planes
+  motion, cost, mask, motion image and, for a confidence stream, the runner-up
+  cost and the texture (``opencl_common.cl``'s ``MAP_AT``), so that they come
+  back in one read;
 * ``small``: per stream one int32 record of histogram, threshold, projection,
   column top and bottom (the layout of ``opencl_common.cl``), so that the
   results that always come back come back in one read.
+
+A confidence stream (``docs/ALGORITHM.md`` steps 4b and 4c) builds its
+programs with ``CONFIDENCE`` and the key format of :func:`key_format`
+defined; the other streams' programs hold none of its code.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
 
-__all__ = ["OpenCLStream", "build_program", "kernel_source", "round_up", "fit_local_size"]
+__all__ = ["OpenCLStream", "build_program", "kernel_source", "round_up", "fit_local_size", "key_format"]
 
 #: Prepended to every program: the geometry macros and the tie-break helpers.
 COMMON_SOURCE = "opencl_common.cl"
@@ -78,6 +84,18 @@ def cached_program_count(context: cl.Context) -> int:
     return len(_PROGRAMS.get(context, {}))
 
 
+def key_format(block_size: int, extent: int) -> tuple[int, bool]:
+    """``(RANK_BITS, WIDE_KEYS)`` of the packed search keys ``(SAD << RANK_BITS) | rank``.
+
+    Ranks run up to ``2 * extent``, SADs up to ``255 * S * S``; keys are 32-bit
+    while the largest stays below ``UINT_MAX`` (the "no candidate" key), else
+    64-bit.
+    """
+    rank_bits = (2 * extent).bit_length()
+    largest = ((255 * block_size * block_size) << rank_bits) | ((1 << rank_bits) - 1)
+    return rank_bits, largest >= 2**32 - 1
+
+
 def round_up(value: int, multiple: int) -> int:
     return -(-value // multiple) * multiple
 
@@ -116,6 +134,13 @@ class OpenCLStream(Stream):
     #: File in :mod:`bbme.kernels` holding the match kernel, and the kernel's name.
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
+    #: Planes of the grid maps: motion, cost, mask, motion image; a confidence stream adds
+    #: the runner-up cost and the texture.
+    PLANES: ClassVar[tuple[str, ...]] = ("motion", "cost", "mask", "motion_image")
+    CONFIDENCE_PLANES: ClassVar[tuple[str, ...]] = ("second", "texture")
+    #: 64-bit search keys for confidence streams: None where 32 bits cannot hold every key
+    #: (:func:`key_format`); True forces them (to test that path on small geometries).
+    WIDE_KEYS: ClassVar[bool | None] = None
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
         batch = check_int("batch", batch, minimum=1)
@@ -137,22 +162,16 @@ class OpenCLStream(Stream):
         self._preloaded_sets = 0
         self._slot = 0  # the processed buffer that receives the current frame
 
-        grid = batch * g.grid_height * g.grid_width
+        self.planes = self.PLANES + (self.CONFIDENCE_PLANES if self.confidence else ())
         self.small_size = g.bins + 1 + 3 * g.grid_width
         self.frames_buffer = self.allocate(batch * g.height * g.width * g.channels)
         self.processed = [self.allocate(batch * g.proc_height * self.pitch) for _ in range(2)]
-        self.motion = self.allocate(4 * grid)
-        self.cost = self.allocate(4 * grid)
-        self.mask = self.allocate(grid)
-        self.motion_image = self.allocate(grid)
+        maps_shape = (batch, len(self.planes), g.grid_height, g.grid_width)
+        self.maps = self.allocate(4 * int(np.prod(maps_shape)))
         self.small = self.allocate(4 * batch * self.small_size)
-        shape = (batch, g.grid_height, g.grid_width)
         self._host = {
             "small": np.zeros((batch, self.small_size), np.int32),
-            "motion": np.zeros(shape, np.int32),
-            "cost": np.zeros(shape, np.int32),
-            "mask": np.zeros(shape, np.uint8),
-            "motion_image": np.zeros(shape, np.uint8),
+            "maps": np.zeros(maps_shape, np.int32),
         }
         self.allocate_extra()
         self._build_pipeline()
@@ -180,7 +199,7 @@ class OpenCLStream(Stream):
 
     def match_arguments(self, previous: int, current: int) -> tuple:
         """Arguments of the match kernel when slot ``previous`` holds the previous frame."""
-        return self.processed[previous], self.processed[current], self.motion, self.cost
+        return self.processed[previous], self.processed[current], self.maps
 
     # -- construction -------------------------------------------------------------------
     def allocate(self, nbytes: int) -> cl.Buffer:
@@ -196,8 +215,17 @@ class OpenCLStream(Stream):
             "HEIGHT": g.height, "WIDTH": g.width, "CHANNELS": g.channels, "SCALE": g.scale,
             "PROC_H": g.proc_height, "PROC_W": g.proc_width, "PITCH": self.pitch, "PAD": self.pad,
             "BLOCK_SIZE": g.block_size, "SEARCH_RANGE": g.search_range, "SEARCH_EXTENT": self.search_extent,
-            "GRID_H": g.grid_height, "GRID_W": g.grid_width, "BINS": g.bins,
+            "GRID_H": g.grid_height, "GRID_W": g.grid_width, "BINS": g.bins, "MAPS_PLANES": len(self.planes),
+            **self.confidence_defines(),
         }
+
+    def confidence_defines(self) -> dict[str, int]:
+        """``CONFIDENCE`` and the search keys' format for a confidence stream; nothing otherwise."""
+        if not self.confidence:
+            return {}
+        rank_bits, wide = key_format(self.geometry.block_size, self.search_extent)
+        wide = wide if self.WIDE_KEYS is None else bool(self.WIDE_KEYS) or wide
+        return {"CONFIDENCE": 1, "RANK_BITS": rank_bits, "WIDE_KEYS": int(wide)}
 
     def _build_pipeline(self) -> None:
         g, device = self.geometry, self.device
@@ -226,13 +254,18 @@ class OpenCLStream(Stream):
         if self.is_gpu:
             self._reduce = [
                 launch("reduce_clear", (self.small,), (max(g.bins, g.grid_width), self.batch), None),
-                launch("reduce_histogram", (self.motion, self.motion_image, self.small), grid_global, tile),
+                launch("reduce_histogram", (self.maps, self.small), grid_global, tile),
                 launch("reduce_threshold", (self.small,), (threshold_group, self.batch), (threshold_group, 1)),
-                launch("reduce_mask", (self.motion, self.mask, self.small), grid_global, tile),
+                launch("reduce_mask", (self.maps, self.small), grid_global, tile),
             ]
         else:
-            self._reduce = [launch("reduce_stream", (self.motion, self.motion_image, self.mask, self.small),
-                                   (self.batch,), (1,))]
+            self._reduce = [launch("reduce_stream", (self.maps, self.small), (self.batch,), (1,))]
+        # Step 4c of the current frame, right after its preprocessing (confidence streams).
+        self._texture = []
+        if self.confidence:
+            texture = ("texture", grid_global, tile) if self.is_gpu else ("texture_rows", (g.grid_height, self.batch), (1, 1))
+            self._texture = [launch(texture[0], (self.processed[slot], self.maps), texture[1], texture[2])
+                             for slot in (0, 1)]
 
     def _build_match(self) -> None:
         program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
@@ -245,7 +278,7 @@ class OpenCLStream(Stream):
 
     def launches(self) -> list[Launch]:
         """Every kernel launch the stream may enqueue, for both roles of the processed buffers."""
-        return self._preprocess + self._match + self._reduce
+        return self._preprocess + self._texture + self._match + self._reduce
 
     def _warm_up(self) -> None:
         # Some drivers finish compiling a kernel at its first launch (PoCL generates the
@@ -301,6 +334,8 @@ class OpenCLStream(Stream):
     def preprocess(self):
         self._check_open()
         self._preprocess[self._slot].enqueue(self.queue)
+        if self._texture:
+            self._texture[self._slot].enqueue(self.queue)
 
     def match(self):
         self._check_open()
@@ -312,30 +347,37 @@ class OpenCLStream(Stream):
             launch.enqueue(self.queue)
 
     def download(self, maps):
+        """The small results, and the maps in one more read when ``maps`` or a confidence stream needs them."""
         self._check_open()
         host = self._host
-        names = ("small", "motion", "cost", "mask", "motion_image") if maps else ("small",)
-        buffers = {"small": self.small, "motion": self.motion, "cost": self.cost, "mask": self.mask,
-                   "motion_image": self.motion_image}
-        for name in names:
-            cl.enqueue_copy(self.queue, host[name], buffers[name], is_blocking=False)
+        fields = maps or self.confidence
+        cl.enqueue_copy(self.queue, host["small"], self.small, is_blocking=False)
+        if fields:
+            cl.enqueue_copy(self.queue, host["maps"], self.maps, is_blocking=False)
         self.synchronize()
         g = self.geometry
         bins, w = g.bins, g.grid_width
         outputs = []
         for b in range(self.batch):
             record = host["small"][b]
-            outputs.append(StepOutputs(
+            out = StepOutputs(
                 histogram=record[:bins].copy(),
                 threshold=int(record[bins]),
                 projection=record[bins + 1:bins + 1 + w].copy(),
                 column_top=record[bins + 1 + w:bins + 1 + 2 * w].copy(),
                 column_bottom=record[bins + 1 + 2 * w:bins + 1 + 3 * w].copy(),
-                motion=host["motion"][b].copy() if maps else None,
-                cost=host["cost"][b].copy() if maps else None,
-                mask=host["mask"][b].astype(bool) if maps else None,
-                motion_image=host["motion_image"][b].copy() if maps else None,
-            ))
+            )
+            planes = dict(zip(self.planes, host["maps"][b]))
+            if fields:
+                out.motion = planes["motion"].copy()
+                out.cost = planes["cost"].copy()
+            if maps:
+                out.mask = planes["mask"].astype(bool)
+                out.motion_image = planes["motion_image"].astype(np.uint8)
+            if self.confidence:
+                out.second = planes["second"].copy()
+                out.texture = planes["texture"].copy()
+            outputs.append(out)
         return outputs
 
     def advance(self):
@@ -359,7 +401,7 @@ class OpenCLStream(Stream):
         if self._closed:
             return
         self.queue.finish()
-        self._preprocess = self._match = self._reduce = []  # the kernels hold the buffers
+        self._preprocess = self._texture = self._match = self._reduce = []  # the kernels hold the buffers
         for buffer in self._buffers:
             buffer.release()
         self._buffers.clear()
