@@ -23,6 +23,15 @@ built (and compiled once, then cached) per :class:`CandidateLayout`. On a GPU
 a thread block has a lane per task (``threads >= chunk * lanes`` where the
 tasks fit :data:`MAX_THREADS`); on the CPU one lane runs every task of its
 thread block in turn.
+
+For a confidence stream (``CandidateLayout.confidence``, a compile-time
+switch: the other streams' kernel holds none of it) each task scatters the
+keys of all its candidate positions, not only its best, into a shared (chunk,
+lanes * per_lane) tile; the block-wide minimum of that tile is the same
+winner. A second pass over the same tasks then reads the keys back, takes the
+least SAD of those more than one pixel from the winner, and a second
+block-wide minimum gives the runner-up (step 4b): a minimum over exact SADs,
+whatever the order, so exact; no SAD is computed twice.
 """
 
 from __future__ import annotations
@@ -74,6 +83,9 @@ class CandidateLayout:
         Bits of the rank in a key: the bit length of ``2 * reach``.
     wide_key : bool
         True when keys need int64.
+    confidence : bool
+        Also find each block's runner-up (step 4b): every candidate's key is
+        kept in shared memory for a second reduction.
     """
 
     chunk: int
@@ -83,6 +95,7 @@ class CandidateLayout:
     threads: int
     rank_bits: int
     wide_key: bool
+    confidence: bool = False
 
     @property
     def tasks(self) -> int:
@@ -108,13 +121,20 @@ def key_format(block_size: int, reach: int) -> tuple[int, bool]:
     return rank_bits, largest >= INT32_MAX
 
 
-def shared_bytes(block_size: int, chunk: int, lanes: int, per_lane: int, strip_width: int, key_bytes: int) -> int:
-    """Shared memory of one thread block: the two uint8 tiles, the key tile, the reduction's buffers."""
+def shared_bytes(block_size: int, chunk: int, lanes: int, per_lane: int, strip_width: int, key_bytes: int,
+                 confidence: bool = False) -> int:
+    """Shared memory of one thread block: the two uint8 tiles, the key tile, the reduction's buffers.
+
+    With ``confidence`` the key tile holds every candidate position's key, and the
+    runner-up's int32 tile and reduction come on top.
+    """
     current = block_size * chunk * block_size
     strip = block_size * (strip_width + per_lane - 1)
-    keys = chunk * lanes * key_bytes
+    keys = chunk * lanes * (per_lane if confidence else 1) * key_bytes
     # tile_reduce's per-block output and per-warp partials, and the copy tile_extract reads.
     reduction = 2 * chunk * key_bytes + (MAX_THREADS // WARP_SIZE) * key_bytes
+    if confidence:
+        reduction += chunk * lanes * 4 + 2 * chunk * 4 + (MAX_THREADS // WARP_SIZE) * 4
     return current + strip + keys + reduction
 
 
@@ -124,7 +144,7 @@ def _round_up(value: int, multiple: int) -> int:
 
 def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, cooperative: bool,
                      rows: int = 1, multiprocessors: int = 1, per_lane: int | None = None,
-                     max_threads: int | None = None) -> CandidateLayout | None:
+                     max_threads: int | None = None, confidence: bool = False) -> CandidateLayout | None:
     """Choose a :class:`CandidateLayout`, or ``None`` if even one block's tiles exceed :data:`SHARED_BUDGET`.
 
     Parameters
@@ -139,6 +159,8 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
         multiprocessors, for the choice of ``chunk`` with lanes.
     per_lane, max_threads : int, optional
         :data:`PER_LANE` and :data:`MAX_THREADS` (as they are at the call) when omitted.
+    confidence : bool
+        A layout for a confidence stream (its tiles are larger; see :func:`shared_bytes`).
 
     With lanes, ``chunk`` minimises the lanes the busiest multiprocessor
     runs, ``ceil(rows * ceil(grid_w / chunk) / multiprocessors)`` thread
@@ -158,7 +180,7 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
 
     def strip_if_fits(chunk: int) -> int | None:
         strip = min(chunk * block_size + 2 * reach, proc_w)
-        if shared_bytes(block_size, chunk, lanes, per_lane, strip, key_bytes) > SHARED_BUDGET:
+        if shared_bytes(block_size, chunk, lanes, per_lane, strip, key_bytes, confidence) > SHARED_BUDGET:
             return None
         return strip
 
@@ -167,7 +189,7 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
         for chunk in range(most, 0, -1):
             strip = strip_if_fits(chunk)
             if strip is not None:
-                return CandidateLayout(chunk, lanes, per_lane, strip, 1, rank_bits, wide_key)
+                return CandidateLayout(chunk, lanes, per_lane, strip, 1, rank_bits, wide_key, confidence)
         return None
 
     best = None
@@ -182,7 +204,7 @@ def candidate_layout(block_size: int, reach: int, proc_w: int, grid_w: int, *, c
         thread_blocks = rows * -(-grid_w // chunk)
         busiest = -(-thread_blocks // multiprocessors) * _round_up(tasks, threads)
         if best is None or busiest < best[0]:
-            best = (busiest, CandidateLayout(chunk, lanes, per_lane, strip, threads, rank_bits, wide_key))
+            best = (busiest, CandidateLayout(chunk, lanes, per_lane, strip, threads, rank_bits, wide_key, confidence))
     return None if best is None else best[1]
 
 
@@ -205,6 +227,11 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
     RANK_BITS = wp.constant(KEY(layout.rank_bits))
     RANK_MASK = wp.constant(KEY((1 << layout.rank_bits) - 1))
     Sums = wp.types.vector(length=PER, dtype=wp.int32)
+    INT32_MAX_CONSTANT = wp.constant(INT32_MAX)  # the runner-up when there is none (NO_RUNNER_UP)
+    CONFIDENCE = layout.confidence
+    # The key tile's columns per block: a task's best key, or (confidence) every position's.
+    KEY_COLUMNS = LANES * PER if CONFIDENCE else LANES
+    Keys = wp.types.vector(length=PER, dtype=KEY)
 
     @wp.kernel(enable_backward=False, module="unique")
     def match_candidates(
@@ -216,7 +243,8 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
         proc_w: int,
         grid_w: int,
     ):
-        """prev, cur : (batch, PH, PW) uint8; maps : (batch, 4, grid_h, grid_w) int32 (planes 0, 1 written).
+        """prev, cur : (batch, PH, PW) uint8; maps : (batch, 4 or 6, grid_h, grid_w) int32 (planes 0,
+        1 and, for a confidence layout, 4 written).
 
         ``block_size`` repeats S as a run-time value: loops over it are then
         not unrolled, which would make compiling very slow; the loops over a
@@ -234,7 +262,7 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
         cur_tile = wp.tile_load(cur, shape=(1, S, CUR_W), offset=(b, y0, c0 * S), storage="shared")
         prev_tile = wp.tile_load(prev, shape=(1, S, STRIP_TILE_W), offset=(b, y0, strip_x), storage="shared")
         # Every element is written below (the tasks cover the tile).
-        keys = wp.tile_zeros(shape=(CHUNK, LANES), dtype=KEY, storage="shared")
+        keys = wp.tile_zeros(shape=(CHUNK, KEY_COLUMNS), dtype=KEY, storage="shared")
         threads = wp.block_dim()
         tasks = CHUNK * LANES
         # A uniform trip count: every lane reaches each cooperative scatter.
@@ -244,6 +272,8 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
             k = task - i * LANES
             gx = c0 + i
             key = KEY_NONE
+            if wp.static(CONFIDENCE):
+                position_keys = Keys(KEY_NONE)
             if task < tasks and gx < grid_w:
                 x0 = gx * S
                 # The block's candidate positions inside the frame: lo .. hi.
@@ -273,18 +303,51 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
                         if p0 + c <= hi:
                             motion = x0 - p0 - c  # motion = -d for the candidate at x0 + d
                             rank = 2 * wp.abs(motion) - wp.where(motion < 0, 1, 0)
-                            key = wp.min(key, (KEY(sums[c]) << RANK_BITS) | KEY(rank))
-            wp.tile_scatter_masked(keys, i, k, key, task < tasks)
+                            if wp.static(CONFIDENCE):
+                                position_keys[c] = (KEY(sums[c]) << RANK_BITS) | KEY(rank)
+                            else:
+                                key = wp.min(key, (KEY(sums[c]) << RANK_BITS) | KEY(rank))
+            if wp.static(CONFIDENCE):
+                for c in range(PER):
+                    wp.tile_scatter_masked(keys, i, k * PER + c, position_keys[c], task < tasks)
+            else:
+                wp.tile_scatter_masked(keys, i, k, key, task < tasks)
         winners = wp.tile_reduce(wp.min, keys, axis=1)
+        if wp.static(CONFIDENCE):
+            # Step 4b: each task's least SAD more than one pixel from its block's winner, then
+            # their minimum per block. Every element is written (the tasks cover the tile).
+            far_sads = wp.tile_zeros(shape=(CHUNK, LANES), dtype=wp.int32, storage="shared")
+            for step in range((tasks + threads - 1) // threads):
+                task = step * threads + lane
+                i = task // LANES
+                k = task - i * LANES
+                # Every lane extracts (a uniform count of cooperative calls).
+                winner_rank = int(winners[wp.min(i, CHUNK - 1)] & RANK_MASK)
+                winner_motion = wp.where(winner_rank % 2 == 1, -((winner_rank + 1) // 2), (winner_rank + 1) // 2)
+                far = INT32_MAX_CONSTANT
+                if task < tasks:
+                    for c in range(PER):
+                        key = keys[i, k * PER + c]
+                        if key != KEY_NONE:
+                            rank = int(key & RANK_MASK)
+                            motion = wp.where(rank % 2 == 1, -((rank + 1) // 2), (rank + 1) // 2)
+                            if wp.abs(motion - winner_motion) > 1:
+                                far = wp.min(far, int(key >> RANK_BITS))
+                wp.tile_scatter_masked(far_sads, i, k, far, task < tasks)
+            seconds = wp.tile_reduce(wp.min, far_sads, axis=1)
         for step in range((CHUNK + threads - 1) // threads):
             i = step * threads + lane
             # Every lane extracts (a uniform count of cooperative calls); only lanes of a block write.
             key = winners[wp.min(i, CHUNK - 1)]
+            if wp.static(CONFIDENCE):
+                second = seconds[wp.min(i, CHUNK - 1)]
             gx = c0 + i
             if i < CHUNK and gx < grid_w:
                 rank = int(key & RANK_MASK)
                 magnitude = (rank + 1) // 2
                 maps[b, 0, gy, gx] = wp.where(rank % 2 == 1, -magnitude, magnitude)
                 maps[b, 1, gy, gx] = int(key >> RANK_BITS)
+                if wp.static(CONFIDENCE):
+                    maps[b, 4, gy, gx] = second
 
     return match_candidates

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from .warp_common import INT32_MAX, block_sad
+from .warp_common import INT32_MAX, KEY_NONE, Keys4, block_sad, keep_four, search_key, store_four
 
 # Forward-only kernels: no adjoint code to generate and compile.
 wp.set_module_options({"enable_backward": False})
@@ -49,3 +49,37 @@ def match_naive(
                         best_motion = motion
     maps[b, 0, gy, gx] = best_motion
     maps[b, 1, gy, gx] = best
+
+
+@wp.kernel(enable_backward=False, module="unique")
+def match_naive_confidence(
+    row0: int,
+    prev: wp.array3d(dtype=wp.uint8),
+    cur: wp.array3d(dtype=wp.uint8),
+    maps: wp.array4d(dtype=wp.int32),
+    block_size: int,
+    reach: int,
+    proc_w: int,
+):
+    """:func:`match_naive` for a confidence stream: planes 0 (motion), 1 (cost) and 4 (runner-up) written.
+
+    Every candidate's key enters the block's four best (``keep_four``), so the
+    four are exact; the winner is the first, the runner-up the first of the
+    others more than one pixel from it. Its own module: only confidence
+    streams compile it.
+    """
+    b, row, gx = wp.tid()
+    gy = row + row0
+    s = block_size
+    y0 = gy * s
+    x0 = gx * s
+    top = Keys4(KEY_NONE, KEY_NONE, KEY_NONE, KEY_NONE)
+    for k in range(reach + 1):
+        for side in range(2):
+            if k > 0 or side == 0:
+                motion = wp.where(side == 0, -k, k)
+                px = x0 - motion
+                if px >= 0 and px + s <= proc_w:
+                    rank = 2 * k - wp.where(side == 0 and k > 0, 1, 0)
+                    top = keep_four(top, search_key(block_sad(prev, cur, b, y0, x0, px, s), rank))
+    store_four(maps, b, gy, gx, top)

@@ -9,6 +9,12 @@ the tiles. Tile shapes must be compile-time constants, so a kernel is built
 
 On the CPU Warp runs one lane per thread block, so the same kernel runs there
 with the one lane searching every block of the chunk in turn.
+
+For a confidence stream (a compile-time switch, so the other streams' kernel
+holds none of it) each thread keeps its block's four smallest keys (SAD,
+rank) of every candidate instead of the best alone: the winner is the first,
+the runner-up the first of the others more than one pixel from it (see
+:func:`bbme.kernels.warp_common.runner_up_of_four`), both exact.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from functools import lru_cache
 
 import warp as wp
 
-from .warp_common import INT32_MAX
+from .warp_common import INT32_MAX, KEY_NONE, Keys4, keep_four, search_key, store_four
 
 #: Shared memory one thread block may use for its two tiles, in bytes (below
 #: the 48 KiB every CUDA device allows without opting in, leaving room for
@@ -45,11 +51,13 @@ def tile_layout(block_size: int, reach: int, proc_w: int, grid_w: int, max_chunk
 
 
 @lru_cache(maxsize=None)
-def match_tiled_kernel(block_size: int, chunk: int, strip_width: int):
+def match_tiled_kernel(block_size: int, chunk: int, strip_width: int, confidence: bool = False):
     """The tiled search kernel for S = ``block_size``, ``chunk`` blocks per thread block.
 
     Launch with ``wp.launch_tiled(kernel, dim=(batch, grid_h, ceil(grid_w / chunk)), ...)``.
+    With ``confidence`` it also writes the runner-up (plane 4).
     """
+    CONFIDENCE = bool(confidence)
     S = block_size
     CHUNK = chunk
     CUR_W = chunk * block_size
@@ -87,6 +95,8 @@ def match_tiled_kernel(block_size: int, chunk: int, strip_width: int):
                 cx = i * S  # the block's column in cur_tile
                 best = INT32_MAX
                 best_motion = int(0)
+                if wp.static(CONFIDENCE):
+                    top = Keys4(KEY_NONE, KEY_NONE, KEY_NONE, KEY_NONE)
                 for k in range(reach + 1):
                     for side in range(2):
                         if k > 0 or side == 0:
@@ -98,11 +108,17 @@ def match_tiled_kernel(block_size: int, chunk: int, strip_width: int):
                                 for dy in range(block_size):
                                     for dx in range(block_size):
                                         sad += wp.abs(int(cur_tile[0, dy, cx + dx]) - int(prev_tile[0, dy, sx + dx]))
-                                if sad < best:
-                                    best = sad
-                                    best_motion = motion
-                maps[b, 0, gy, gx] = best_motion
-                maps[b, 1, gy, gx] = best
+                                if wp.static(CONFIDENCE):
+                                    top = keep_four(top, search_key(sad, 2 * k - wp.where(side == 0 and k > 0, 1, 0)))
+                                else:
+                                    if sad < best:
+                                        best = sad
+                                        best_motion = motion
+                if wp.static(CONFIDENCE):
+                    store_four(maps, b, gy, gx, top)
+                else:
+                    maps[b, 0, gy, gx] = best_motion
+                    maps[b, 1, gy, gx] = best
             i += wp.block_dim()
 
     return match_tiled

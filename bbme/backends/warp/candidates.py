@@ -32,7 +32,8 @@ class CandidatesStream(NaiveStream):
         cooperative = bool(device.is_cuda) or bool(getattr(wp.config, "enable_cpu_blocks", False))
         self._candidates_layout = warp_candidates.candidate_layout(
             g.block_size, reach, g.proc_width, g.grid_width, cooperative=cooperative,
-            rows=batch * g.grid_height, multiprocessors=max(1, getattr(device, "sm_count", 0) or 1))
+            rows=batch * g.grid_height, multiprocessors=max(1, getattr(device, "sm_count", 0) or 1),
+            confidence=confidence)
         if self._candidates_layout is None:
             self.warn_naive_fallback("candidates", g, warp_candidates.SHARED_BUDGET)
             self._candidates_kernel = None

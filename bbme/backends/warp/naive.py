@@ -8,12 +8,15 @@ from .stream import WarpStream
 
 
 class NaiveStream(WarpStream):
-    """Exhaustive search as written in :func:`bbme.reference.block_match`, one block per thread."""
+    """Exhaustive search as written in :func:`bbme.reference.block_match`, one block per thread.
+
+    A confidence stream runs :func:`~bbme.kernels.warp_naive.match_naive_confidence` instead.
+    """
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_naive
 
-        self._match_kernel = warp_naive.match_naive
+        self._match_kernel = warp_naive.match_naive_confidence if confidence else warp_naive.match_naive
         super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _kernel_modules(self):

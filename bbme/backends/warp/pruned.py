@@ -12,12 +12,13 @@ class PrunedStream(WarpStream):
     of every S x S window along each block row ((batch, grid_h, PW - S + 1)
     int32), computed when the frame is preprocessed and swapped with it by
     :meth:`advance`, plus one (batch, grid_h, PW) int32 scratch of column sums.
+    A confidence stream runs :func:`~bbme.kernels.warp_pruned.match_pruned_confidence`.
     """
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_pruned
 
-        self._match_kernel = warp_pruned.match_pruned
+        self._match_kernel = warp_pruned.match_pruned_confidence if confidence else warp_pruned.match_pruned
         super().__init__(backend, geometry, batch, confidence=confidence)
 
     def _allocate(self) -> None:

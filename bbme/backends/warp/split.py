@@ -5,8 +5,8 @@ while the kernel runs, so launches over disjoint bands of rows from several
 host threads run in parallel. This variant cuts the block rows into one band
 per logical core; the calling thread runs the last band and waits for the
 others. Per band, preprocessing and block sums run as one job (a band of
-block rows needs only its own processed rows), then the block search as a
-second. The reduction's tile kernels stay on the calling thread: Warp's CPU
+block rows needs only its own processed rows; for a confidence stream the
+texture of its blocks too), then the block search as a second. The reduction's tile kernels stay on the calling thread: Warp's CPU
 tile storage is one static buffer, not one per thread.
 """
 
@@ -60,6 +60,8 @@ class SplitStream(PrunedStream):
             self._band(common.preprocess, y0, y1 - y0, 1, [self._frames, proc, g.channels, g.scale, 1])
             self._band(common.column_sums, first, end - first, 1, [proc, self._columns, s, 1])
             self._band(common.window_sums, first, end - first, 1, [self._columns, sums, s, 1])
+            if self.confidence:
+                self._band(common.texture, first, end - first, 1, [proc, self._maps, s, 1])
 
         self._in_bands(band)
 

@@ -15,7 +15,8 @@ from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
 
-MOTION, COST, MASK, IMAGE = range(4)  # planes of the maps array, as the kernels write them
+# Planes of the maps array, as the kernels write them; a confidence stream has the last two too.
+MOTION, COST, MASK, IMAGE, SECOND, TEXTURE = range(6)
 
 
 class WarpStream(Stream):
@@ -25,8 +26,13 @@ class WarpStream(Stream):
 
         frames      (batch, H, W, C) uint8        the uploaded input frames
         proc[0..1]  (batch, PH, PW) uint8         processed frames; ``advance`` swaps their roles
-        maps        (batch, 4, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image
+        maps        (batch, P, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image, and
+                                                  for a confidence stream (P = 6) runner-up and texture
         summary     (batch, L) int32              threshold, projection, column extents, histogram
+
+    A confidence stream (``docs/ALGORITHM.md`` steps 4b and 4c) runs the
+    variant's confidence search kernel and the texture kernel, launched with
+    the preprocessing; its maps come back every frame, in the same one copy.
 
     On CUDA the input goes through a pinned host staging buffer and results
     come back into pinned host mirrors of ``summary`` and ``maps``.
@@ -63,13 +69,15 @@ class WarpStream(Stream):
         self._proc = [self._device_array(f"proc{i}", (batch, g.proc_height, g.proc_width), wp.uint8)
                       for i in range(2)]
         self._cur = 0  # index in _proc of the current frame; the other is the previous one
-        self._maps = self._device_array("maps", (batch, 4, g.grid_height, g.grid_width), wp.int32)
+        self.planes = 6 if self.confidence else 4
+        maps_shape = (batch, self.planes, g.grid_height, g.grid_width)
+        self._maps = self._device_array("maps", maps_shape, wp.int32)
         self._summary = self._device_array("summary", (batch, summary_len), wp.int32)
 
         if self.is_cuda:
             self._staging = self._host_array("staging", self._frames_shape, wp.uint8)
             self._summary_host = self._host_array("summary", (batch, summary_len), wp.int32)
-            self._maps_host = self._host_array("maps", (batch, 4, g.grid_height, g.grid_width), wp.int32)
+            self._maps_host = self._host_array("maps", maps_shape, wp.int32)
             self._stream = wp.get_stream(dev)
             self._staged = wp.Event(dev)  # recorded after each upload's copy out of the staging buffer
             self._staged_pending = False
@@ -91,11 +99,14 @@ class WarpStream(Stream):
 
     def _kernel_modules(self) -> list[tuple[object, int | None]]:
         """``(warp module, block_dim)`` pairs to compile at open; ``None`` is Warp's default."""
-        return [
+        modules = [
             (self._common.preprocess.module, None),
             (self._rows_kernel.module, self.ROW_THREADS),
             (self._columns_kernel.module, self.COLUMN_THREADS),
         ]
+        if self.confidence:
+            modules.append((self._common.texture.module, None))
+        return modules
 
     def _load(self) -> None:
         # Compile (or fetch from Warp's kernel cache) now, never inside process().
@@ -196,6 +207,10 @@ class WarpStream(Stream):
         g = self.geometry
         self._launch_strided(self._common.preprocess, g.proc_height, g.proc_width,
                              [self._frames, self._proc[slot], g.channels, g.scale])
+        if self.confidence:
+            # Step 4c needs only the current frame.
+            self._launch_strided(self._common.texture, g.grid_height, g.grid_width,
+                                 [self._proc[slot], self._maps, g.block_size])
 
     def preprocess(self) -> None:
         self._check_open()
@@ -216,12 +231,14 @@ class WarpStream(Stream):
                         block_dim=self._threads(self.COLUMN_THREADS), device=self.device)
 
     def download(self, maps: bool) -> list[StepOutputs]:
-        """Wait for the device; return the small results, and the maps when ``maps`` is true."""
+        """Wait for the device; return the small results, and the maps when ``maps`` is true
+        (motion, cost, runner-up and texture always for a confidence stream)."""
         self._check_open()
         wp = self._wp
+        fields = maps or self.confidence
         if self.is_cuda:
             wp.copy(self._summary_host, self._summary)
-            if maps:
+            if fields:
                 wp.copy(self._maps_host, self._maps)
             wp.synchronize_stream(self._stream)
         g = self.geometry
@@ -236,12 +253,16 @@ class WarpStream(Stream):
                 column_top=row[1 + gw:1 + 2 * gw].copy(),
                 column_bottom=row[1 + 2 * gw:1 + 3 * gw].copy(),
             )
-            if maps:
-                planes = self._maps_view[b]
+            planes = self._maps_view[b]
+            if fields:
                 out.motion = planes[MOTION].copy()
                 out.cost = planes[COST].copy()
+            if maps:
                 out.mask = planes[MASK].astype(bool)
                 out.motion_image = planes[IMAGE].astype(np.uint8)
+            if self.confidence:
+                out.second = planes[SECOND].copy()
+                out.texture = planes[TEXTURE].copy()
             outputs.append(out)
         return outputs
 

@@ -24,7 +24,7 @@ class TiledStream(NaiveStream):
             self._tiled_kernel = None
         else:
             chunk, strip = self._layout
-            self._tiled_kernel = warp_tiled.match_tiled_kernel(g.block_size, chunk, strip)
+            self._tiled_kernel = warp_tiled.match_tiled_kernel(g.block_size, chunk, strip, confidence)
         super().__init__(backend, geometry, batch, confidence=confidence)
 
     @property
