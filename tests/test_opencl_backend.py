@@ -413,3 +413,229 @@ def test_batch_streams_stay_independent(variant):
             assert outputs[s].threshold == ref["threshold"]
             np.testing.assert_array_equal(outputs[s].projection, ref["projection"])
     stream.close()
+
+
+# -- confidence streams: programs, buffers, each variant's paths ---------------------------------
+
+def confidence_pairs(frames, geometry):
+    """(motion, cost, second, texture) of the reference for each consecutive pair of frames."""
+    grey = [reference.preprocess(f, geometry.scale) for f in frames]
+    s, r = geometry.block_size, geometry.search_range
+    out = []
+    for prev, cur in zip(grey, grey[1:]):
+        motion, cost = reference.block_match(prev, cur, s, r)
+        out.append((motion, cost, reference.runner_up(prev, cur, motion, s, r), reference.texture(cur, s)))
+    return out
+
+
+def assert_confidence_exact(stream, frames, geometry, *, maps=False):
+    outputs = [stream.run(frame[None], maps=maps) for frame in frames][1:]
+    for expected, outs in zip(confidence_pairs(frames, geometry), outputs):
+        for name, want in zip(("motion", "cost", "second", "texture"), expected):
+            got = getattr(outs[0], name)
+            assert got.dtype == np.int32 and got.shape == want.shape, name
+            np.testing.assert_array_equal(got, want, err_msg=name)
+
+
+@pytest.fixture
+def gpu_shaped(monkeypatch):
+    """Streams of the first device built as for a GPU (work-group reductions, per-block texture,
+    no whole-frame launch, vload/vstore), so that PoCL runs the GPU-shaped kernels."""
+    monkeypatch.setattr(get_backend(FIRST), "kind", "gpu")
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_confidence_code_is_compiled_for_confidence_streams_only(variant):
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=8, search_range=6, scale=1).geometry((32, 64))
+    paper = backend.open_stream(geometry, variant=variant)
+    confident = backend.open_stream(geometry, variant=variant, confidence=True)
+    assert "CONFIDENCE" not in paper.geometry_defines() and paper.geometry_defines()["MAPS_PLANES"] == 4
+    defines = confident.geometry_defines()
+    assert defines["CONFIDENCE"] == 1 and defines["MAPS_PLANES"] == 6
+    assert (defines["RANK_BITS"], bool(defines["WIDE_KEYS"])) == stream_module.key_format(8, 6) == (4, False)
+    # The paper stream has no texture launch; the confidence stream one per processed buffer.
+    assert paper._texture == [] and len(confident._texture) == 2
+    names = {launch.kernel.function_name for launch in confident.launches()}
+    assert names & {"texture", "texture_rows"}
+    paper.close()
+    confident.close()
+
+
+def test_key_format_switches_to_64_bits_exactly_when_32_overflow():
+    for block_size in (1, 8, 16, 64, 90, 128, 181, 2048):
+        for extent in (0, 1, 2, 255, 300, 4096):
+            bits, wide = stream_module.key_format(block_size, extent)
+            assert 2 * extent < 2 ** bits and (bits == 0 or 2 * extent >= 2 ** (bits - 1))
+            largest = (255 * block_size * block_size << bits) | (2 ** bits - 1)
+            assert wide == (largest >= 2**32 - 1), (block_size, extent)
+    assert stream_module.key_format(128, 300) == (10, False)
+    assert stream_module.key_format(181, 300) == (10, True)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("maps", [False, True])
+def test_confidence_stream_reads_its_maps_in_one_copy(monkeypatch, variant, maps):
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=4, search_range=5, scale=1).geometry((24, 60))
+    stream = backend.open_stream(geometry, variant=variant, batch=2, confidence=True)
+    paper = backend.open_stream(geometry, variant=variant, batch=2)
+    frames = np.random.default_rng(1).integers(0, 256, (2, 2, 24, 60), dtype=np.uint8)
+    for s in (stream, paper):
+        s.run(frames[0])
+    reads = []
+    original = stream_module.cl.enqueue_copy
+
+    def counting(queue, dest, src, **kwargs):
+        if isinstance(dest, np.ndarray):
+            reads.append(dest.nbytes)
+        return original(queue, dest, src, **kwargs)
+
+    monkeypatch.setattr(stream_module.cl, "enqueue_copy", counting)
+    stream.upload(frames[1])
+    stream.preprocess()
+    stream.match()
+    stream.reduce()
+    outputs = stream.download(maps)
+    # The small results, then all six planes of both streams in one read.
+    assert len(reads) == 2 and reads[1] == 4 * 2 * 6 * geometry.grid_height * geometry.grid_width
+    assert all(o.second is not None and o.texture is not None and o.motion is not None for o in outputs)
+    assert all((o.mask is not None) == maps for o in outputs)
+    reads.clear()
+    paper.upload(frames[1])
+    paper.preprocess()
+    paper.match()
+    paper.reduce()
+    paper.download(False)
+    assert len(reads) == 1  # a paper stream without maps reads the small results only
+    stream.close()
+    paper.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_confidence_on_gpu_shaped_kernels(gpu_shaped, variant):
+    backend = get_backend(FIRST)
+    rng = np.random.default_rng(17)
+    for shape, block_size, search_range, scale in (((40, 100, 3), 8, 16, 2), ((37, 61), 4, 9, 1),
+                                                     ((26, 24), 8, 40, 1), ((20, 30), 1, 2, 1)):
+        geometry = Params(block_size=block_size, search_range=search_range, scale=scale).geometry(shape)
+        stream = backend.open_stream(geometry, variant=variant, confidence=True)
+        assert stream.is_gpu and {launch.kernel.function_name for launch in stream._texture} == {"texture"}
+        assert "UNALIGNED_VECTOR_LOADS" not in stream.geometry_defines()
+        assert_confidence_exact(stream, noise_then_shift(rng, shape, 3), geometry, maps=True)
+        stream.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_confidence_with_64_bit_keys(monkeypatch, variant):
+    # Forced on a small geometry: the same results as the 32-bit keys (and the reference).
+    monkeypatch.setattr(stream_module.OpenCLStream, "WIDE_KEYS", True)
+    rng = np.random.default_rng(23)
+    for shape, block_size, search_range in (((24, 90), 8, 16), ((20, 60), 4, 1), ((32, 130), 16, 32)):
+        geometry = Params(block_size=block_size, search_range=search_range, scale=1).geometry(shape)
+        stream = get_backend(FIRST).open_stream(geometry, variant=variant, confidence=True)
+        assert stream.geometry_defines()["WIDE_KEYS"] == 1
+        assert_confidence_exact(stream, noise_then_shift(rng, shape, -2), geometry)
+        stream.close()
+
+
+@pytest.mark.filterwarnings("ignore:Non-empty compiler output")  # PoCL cannot unroll the loops over 181 pixels
+def test_confidence_with_keys_beyond_32_bits():
+    # S = 181 and R = 300: SADs of 24 bits and ranks of 10 need 64-bit keys. Maximal SADs that all tie.
+    geometry = Params(block_size=181, search_range=300, scale=1).geometry((181, 700))
+    stream = get_backend(FIRST).open_stream(geometry, variant="cpu", confidence=True)
+    assert stream.geometry_defines()["WIDE_KEYS"] == 1
+    frames = [np.zeros((181, 700), np.uint8), np.full((181, 700), 255, np.uint8)]
+    assert_confidence_exact(stream, frames, geometry)
+    stream.close()
+
+
+@pytest.mark.parametrize("block_size, search_range, width", [
+    (16, 32, 200), (8, 150, 400), (12, 9, 100), (24, 10, 150), (1, 4, 30),
+    (8, 16, 16 * 8 + 5), (8, 19, 16 * 8 + 5), (16, 7, 16 * 16 + 5), (16, 100, 16 * 16 + 5),
+])
+def test_cpu_variant_confidence_paths(block_size, search_range, width):
+    # The cpu variant's passes, lane widths and candidates searched by rows, with periodic
+    # textures (runners-up 16 candidates away, in the same lane) and a shift onto the last candidate.
+    rng = np.random.default_rng(block_size * 100 + search_range)
+    shape = (block_size * 2 + 1, width)
+    geometry = Params(block_size=block_size, search_range=search_range, scale=1).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="cpu", confidence=True)
+    base = rng.integers(0, 256, shape, dtype=np.uint8)
+    periodic = np.tile(rng.integers(0, 256, (shape[0], 16), dtype=np.uint8), (1, width // 16 + 2))
+    frames = [base, np.roll(base, -stream.search_extent, axis=1), base, periodic[:, :width],
+              periodic[:, 3:width + 3], periodic[:, 11:width + 11], rng.integers(0, 256, shape, dtype=np.uint8)]
+    assert_confidence_exact(stream, frames, geometry)
+    stream.close()
+
+
+def test_cpu_variant_whole_frame_launch_equals_the_steps_for_confidence():
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=8, search_range=16, scale=2).geometry((48, 100, 3))
+    fused = backend.open_stream(geometry, variant="cpu", batch=2, confidence=True)
+    steps = backend.open_stream(geometry, variant="cpu", batch=2, confidence=True)
+    rng = np.random.default_rng(9)
+    clips = [noise_then_shift(rng, (48, 100, 3), s, count=4) for s in (3, -5)]
+    for frames in zip(*clips):
+        batch = np.stack(frames)
+        got, expected = fused.run(batch, maps=False), Stream.run(steps, batch, maps=False)
+        if expected is None:
+            continue
+        for g, e in zip(got, expected):
+            for field in ("motion", "cost", "second", "texture", "histogram", "projection"):
+                np.testing.assert_array_equal(getattr(g, field), getattr(e, field))
+    fused.close()
+    steps.close()
+
+
+@pytest.mark.parametrize("budget", [None, 40])
+def test_tiled_variant_confidence_in_row_chunks(monkeypatch, budget):
+    monkeypatch.setattr(TiledStream, "LOCAL_MEMORY_BUDGET", budget)
+    geometry = Params(block_size=8, search_range=7, scale=1).geometry((33, 90))
+    stream = get_backend(FIRST).open_stream(geometry, variant="tiled", confidence=True)
+    assert_confidence_exact(stream, noise_then_shift(np.random.default_rng(2), (33, 90), -2), geometry)
+    stream.close()
+
+
+def test_pruned_variant_confidence_whatever_its_first_guess():
+    rng = np.random.default_rng(3)
+    shape = (48, 160)
+    base = rng.integers(0, 256, shape, dtype=np.uint8)
+    period = np.tile(np.tile(np.array([10, 200, 90], np.uint8), 54)[:160], (48, 1))
+    frames = [base, np.roll(base, 4, axis=1), np.roll(base, 8, axis=1), np.roll(base, 5, axis=1),
+              rng.integers(0, 256, shape, dtype=np.uint8), np.full(shape, 9, np.uint8), period, np.roll(period, 1, axis=1)]
+    geometry = Params(block_size=8, search_range=12, scale=1).geometry(shape)
+    stream = get_backend(FIRST).open_stream(geometry, variant="pruned", confidence=True)
+    assert_confidence_exact(stream, frames, geometry)
+    stream.reset()
+    assert_confidence_exact(stream, frames[::-1], geometry)
+    stream.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_confidence_memory_scales_with_the_batch_and_processing_allocates_nothing(monkeypatch, variant):
+    backend = get_backend(FIRST)
+    geometry = Params(block_size=8, search_range=8, scale=2).geometry((96, 128, 3))
+    clip = SyntheticClip(4, height=96, width=128, seed=1)
+    one = backend.open_stream(geometry, variant=variant, batch=1, confidence=True)
+    three = backend.open_stream(geometry, variant=variant, batch=3, confidence=True)
+    paper = backend.open_stream(geometry, variant=variant, batch=1)
+    start = one.memory()
+    # Two more int32 planes per block than a paper stream, on the device and in the host mirror.
+    grid = geometry.grid_height * geometry.grid_width
+    assert start["device"] - paper.memory()["device"] == 2 * 4 * grid
+    assert start["host"] - paper.memory()["host"] == 2 * 4 * grid
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("built or allocated while processing frames")
+
+    one.run(clip[0][None])
+    for name in ("Program", "Kernel", "Buffer"):
+        monkeypatch.setattr(stream_module.cl, name, forbidden)
+    for frame in clip:
+        one.run(frame[None], maps=False)
+        three.run(np.stack([frame] * 3), maps=True)
+    assert one.memory() == start
+    assert three.memory()["device"] == 3 * start["device"] and three.memory()["host"] == 3 * start["host"]
+    for s in (one, three, paper):
+        s.close()

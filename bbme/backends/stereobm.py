@@ -45,7 +45,9 @@ reference would not have considered it (its candidate block
 ``x0 - m .. x0 - m + S - 1`` not wholly inside the previous frame). The
 block's cost is the SAD of its block against that candidate, as the
 reference defines it; then the reference's reduction (steps 5 to 8) runs on
-the motion field.
+the motion field. A confidence stream's runner-up and texture (steps 4b and
+4c) are the reference's functions of this stream's own processed frames and
+motion field.
 """
 
 from __future__ import annotations
@@ -199,14 +201,19 @@ class StereoBMStream(Stream):
         self._reduced = [reference.reduce(m, self.geometry.search_range) for m in self._motion]
 
     def download(self, maps):
+        g = self.geometry
+        fields = maps or self.confidence
         out = []
         for k, (motion, r) in enumerate(zip(self._motion, self._reduced)):
-            cost = _block_cost(self._previous[k], self._current[k], motion, self.geometry.block_size) if maps else None
+            prev, cur = self._previous[k], self._current[k]
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],
-                motion=motion if maps else None, cost=cost,
+                motion=motion if fields else None,
+                cost=_block_cost(prev, cur, motion, g.block_size) if fields else None,
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
+                second=reference.runner_up(prev, cur, motion, g.block_size, g.search_range) if self.confidence else None,
+                texture=reference.texture(cur, g.block_size) if self.confidence else None,
             ))
         return out
 
