@@ -40,11 +40,16 @@ def run_pairs(stream, frames):
 
 
 def assert_matches_reference(outputs, frames, geometry):
+    """Every output of every stream equals the reference; the runner-up and texture too where they came back."""
+    s, r = geometry.block_size, geometry.search_range
     for i, per_stream in enumerate(outputs, start=1):
         for b, out in enumerate(per_stream):
             ref = reference.process_pair(frames[i - 1][b], frames[i][b], geometry)
+            if out.second is not None or out.texture is not None:
+                prev, cur = (reference.preprocess(frames[k][b], geometry.scale) for k in (i - 1, i))
+                ref.update(second=reference.runner_up(prev, cur, ref["motion"], s, r), texture=reference.texture(cur, s))
             for name in ("motion", "cost", "mask", "motion_image", "histogram", "projection",
-                         "column_top", "column_bottom"):
+                         "column_top", "column_bottom") + (("second", "texture") if "second" in ref else ()):
                 got, want = getattr(out, name), ref[name]
                 assert got.dtype == want.dtype and got.shape == want.shape, name
                 assert np.array_equal(got, want), f"{name} differs at frame {i}, stream {b}"
@@ -147,14 +152,15 @@ def geometry(shape, **params):
 
 
 @needs_cpu
+@pytest.mark.parametrize("confidence", [False, True])
 @pytest.mark.parametrize("variant", ["naive", "tiled", "candidates", "pruned", "split", "graph"])
-def test_no_allocation_or_compilation_per_frame(variant, monkeypatch):
+def test_no_allocation_or_compilation_per_frame(variant, confidence, monkeypatch):
     import warp._src.context as context
 
     clip = SyntheticClip(6, height=96, width=128, seed=2)
     frames = [f[None] for f in clip]
     stream = get_backend(CPU).open_stream(geometry(frames[0].shape[1:], block_size=8, search_range=8, scale=2),
-                                          variant=variant)
+                                          variant=variant, confidence=confidence)
     stream.run(frames[0])
     memory = stream.memory()
     events = []
@@ -170,6 +176,7 @@ def test_no_allocation_or_compilation_per_frame(variant, monkeypatch):
     monkeypatch.setattr(context.ModuleExec, "__init__", counting_exec)
     for frame in frames[1:]:
         stream.run(frame, maps=True)
+        stream.run(frame, maps=False)
     assert events == []
     assert stream.memory() == memory
     stream.close()
@@ -232,12 +239,13 @@ def test_batch_is_validated(batch):
 
 
 @needs_cpu
-def test_split_uneven_bands(monkeypatch):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_split_uneven_bands(monkeypatch, confidence):
     # Three bands of unequal size: block rows 2 + 2 + 3, processed rows 6 + 6 + 11.
     monkeypatch.setattr("os.cpu_count", lambda: 3)
     rng = np.random.default_rng(8)
     g = geometry((23, 61), block_size=3, search_range=5, scale=1)
-    stream = get_backend(CPU).open_stream(g, variant="split", batch=2)
+    stream = get_backend(CPU).open_stream(g, variant="split", batch=2, confidence=confidence)
     assert stream.workers == 3 and stream.bands == [(0, 2), (2, 4), (4, 7)]
     base = rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)
     frames = [base, np.roll(base, 2, axis=2), rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)]
@@ -247,13 +255,14 @@ def test_split_uneven_bands(monkeypatch):
 
 @needs_cpu
 @pytest.mark.parametrize("search", ["tiled", "candidates"])
-def test_graph_parity_survives_reset(search, monkeypatch):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_graph_parity_survives_reset(search, confidence, monkeypatch):
     from bbme.backends.warp.graph import GraphStream
 
     monkeypatch.setitem(GraphStream.SEARCH, "cpu", search)
     rng = np.random.default_rng(5)
     g = geometry((40, 72, 3), block_size=4, search_range=6, scale=2)
-    stream = get_backend(CPU).open_stream(g, variant="graph")
+    stream = get_backend(CPU).open_stream(g, variant="graph", confidence=confidence)
     assert isinstance(stream, load_object(WarpBackend.VARIANTS[search]))
     frames = [rng.integers(0, 256, (1, 40, 72, 3), dtype=np.uint8) for _ in range(4)]
     assert_matches_reference(run_pairs(stream, frames[:2]), frames[:2], g)
@@ -264,25 +273,27 @@ def test_graph_parity_survives_reset(search, monkeypatch):
 
 
 @needs_cpu
-def test_tiled_falls_back_with_a_warning_when_tiles_do_not_fit():
+@pytest.mark.parametrize("confidence", [False, True])
+def test_tiled_falls_back_with_a_warning_when_tiles_do_not_fit(confidence):
     rng = np.random.default_rng(6)
     g = geometry((128, 400), block_size=128, search_range=100, scale=1)
     with pytest.warns(RuntimeWarning, match="naive search kernel"):
-        stream = get_backend(CPU).open_stream(g, variant="tiled")
+        stream = get_backend(CPU).open_stream(g, variant="tiled", confidence=confidence)
     frames = [rng.integers(0, 256, (1, 128, 400), dtype=np.uint8) for _ in range(2)]
     assert_matches_reference(run_pairs(stream, frames), frames, g)
     stream.close()
 
 
 @needs_cpu
-def test_pruning_keeps_exact_ties_on_repeated_texture():
+@pytest.mark.parametrize("confidence", [False, True])
+def test_pruning_keeps_exact_ties_on_repeated_texture(confidence):
     # A texture of period 3 repeats every candidate's sum: the bound prunes nothing, ties decide.
     row = np.tile(np.array([10, 200, 90], np.uint8), 30)
     prev = np.tile(row, (12, 1))
     cur = np.roll(prev, 1, axis=1)
     frames = [prev[None], cur[None], prev[None]]
     g = geometry(prev.shape, block_size=3, search_range=7, scale=1)
-    stream = get_backend(CPU).open_stream(g, variant="pruned")
+    stream = get_backend(CPU).open_stream(g, variant="pruned", confidence=confidence)
     outputs = run_pairs(stream, frames)
     assert_matches_reference(outputs, frames, g)
     assert (outputs[0][0].motion[:, 1:-1] == 1).all()
@@ -291,7 +302,8 @@ def test_pruning_keeps_exact_ties_on_repeated_texture():
 
 @needs_cpu
 @pytest.mark.parametrize("texture", ["random", "period-3", "flat"])
-def test_pruned_start_guess_never_changes_the_result(texture):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_pruned_start_guess_never_changes_the_result(texture, confidence):
     # The pruned search starts from the motion map's previous contents; any contents must do.
     rng = np.random.default_rng(12)
     if texture == "random":
@@ -303,7 +315,7 @@ def test_pruned_start_guess_never_changes_the_result(texture):
     cur = np.roll(prev, 1, axis=1)
     frames = [prev[None], cur[None]]
     g = geometry(prev.shape, block_size=4, search_range=7, scale=1)
-    stream = get_backend(CPU).open_stream(g, variant="pruned")
+    stream = get_backend(CPU).open_stream(g, variant="pruned", confidence=confidence)
     stream.run(frames[0])
     for trial in range(3):
         guesses = rng.integers(-10, 11, (g.grid_height, g.grid_width), dtype=np.int32)
@@ -391,17 +403,20 @@ LAYOUT_CASES = {
 
 @pytest.mark.parametrize("case", list(LAYOUT_CASES))
 @pytest.mark.parametrize("cooperative", [True, False])
-def test_candidate_layout_covers_every_candidate_within_budget(case, cooperative):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_candidate_layout_covers_every_candidate_within_budget(case, cooperative, confidence):
     from bbme.kernels import warp_candidates as wc
 
     S, reach, pw, gw, rows, sms = LAYOUT_CASES[case]
-    layout = wc.candidate_layout(S, reach, pw, gw, cooperative=cooperative, rows=rows, multiprocessors=sms)
+    layout = wc.candidate_layout(S, reach, pw, gw, cooperative=cooperative, rows=rows, multiprocessors=sms,
+                                 confidence=confidence)
+    assert layout.confidence == confidence
     candidates = 2 * reach + 1
     assert layout.per_lane * layout.lanes >= candidates > layout.per_lane * (layout.lanes - 1)
     assert 1 <= layout.chunk <= min(gw, wc.MAX_CHUNK)
     assert layout.strip_width == min(layout.chunk * S + 2 * reach, pw)
     assert wc.shared_bytes(S, layout.chunk, layout.lanes, layout.per_lane, layout.strip_width,
-                           layout.key_bytes) <= wc.SHARED_BUDGET
+                           layout.key_bytes, confidence) <= wc.SHARED_BUDGET
     assert 2 * reach < 2 ** layout.rank_bits
     if cooperative:
         assert layout.threads % wc.WARP_SIZE == 0 and layout.threads <= wc.MAX_THREADS
@@ -435,32 +450,43 @@ def test_key_format_switches_to_int64_exactly_when_int32_overflows():
 
 def search_with_layout(prev, cur, block_size, search_range, layout):
     """Motion and cost maps of the candidates kernel for ``layout`` on warp:cpu, straight from one launch."""
+    planes = search_planes(prev, cur, block_size, search_range, layout)
+    return planes[0], planes[1]
+
+
+def search_planes(prev, cur, block_size, search_range, layout):
+    """The maps planes the candidates kernel for ``layout`` writes on warp:cpu in one launch
+    (motion, cost and, for a confidence layout, the runner-up in plane 4)."""
     from bbme.kernels import warp_candidates
 
     h, w = prev.shape
     grid_h, grid_w = h // block_size, w // block_size
     kernel = warp_candidates.match_candidates_kernel(block_size, layout)
     wp.load_module(kernel.module, device="cpu", block_dim=layout.threads)
-    maps = wp.zeros((1, 4, grid_h, grid_w), dtype=wp.int32, device="cpu")
+    maps = wp.zeros((1, 6 if layout.confidence else 4, grid_h, grid_w), dtype=wp.int32, device="cpu")
     wp.launch_tiled(kernel, dim=(1, grid_h, -(-grid_w // layout.chunk)),
                     inputs=[wp.array(prev[None], dtype=wp.uint8, device="cpu"),
                             wp.array(cur[None], dtype=wp.uint8, device="cpu"), maps,
                             block_size, min(search_range, w - block_size), w, grid_w],
                     block_dim=layout.threads, device="cpu")
     wp.synchronize_device("cpu")
-    return maps.numpy()[0, 0], maps.numpy()[0, 1]
+    return maps.numpy()[0]
 
 
 def assert_search_matches_reference(prev, cur, block_size, search_range, layout):
-    motion, cost = search_with_layout(prev, cur, block_size, search_range, layout)
+    planes = search_planes(prev, cur, block_size, search_range, layout)
+    motion, cost = planes[0], planes[1]
     want_motion, want_cost = reference.block_match(prev, cur, block_size, search_range)
+    if layout.confidence:
+        assert np.array_equal(planes[4], reference.runner_up(prev, cur, want_motion, block_size, search_range))
     assert np.array_equal(cost, want_cost)
     assert np.array_equal(motion, want_motion)
     return motion, cost
 
 
 @needs_cpu
-def test_maximal_sad_near_the_int32_key_limit():
+@pytest.mark.parametrize("confidence", [False, True])
+def test_maximal_sad_near_the_int32_key_limit(confidence):
     from bbme.kernels import warp_candidates as wc
 
     # Every candidate costs 255 * S * S and ties: keys reach ((255 S^2) << 10) | rank, within 2% of 2**31.
@@ -472,7 +498,7 @@ def test_maximal_sad_near_the_int32_key_limit():
     # One lane per thread block and one block each: the strip (90 x 693) is too big for a GPU budget.
     layout = wc.CandidateLayout(chunk=1, lanes=-(-(2 * search_range + 1) // 4), per_lane=4,
                                 strip_width=min(block_size + 2 * search_range, 700), threads=1,
-                                rank_bits=bits, wide_key=False)
+                                rank_bits=bits, wide_key=False, confidence=confidence)
     motion, cost = assert_search_matches_reference(prev, cur, block_size, search_range, layout)
     assert (cost == 255 * block_size * block_size).all() and not motion.any()
 
@@ -480,7 +506,8 @@ def test_maximal_sad_near_the_int32_key_limit():
 @needs_cpu
 @needs_cpu_blocks
 @pytest.mark.parametrize("texture", ["random", "maximal"])
-def test_int64_keys_give_the_same_search(texture, gpu_lanes):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_int64_keys_give_the_same_search(texture, confidence, gpu_lanes):
     import dataclasses
 
     from bbme.kernels import warp_candidates as wc
@@ -493,7 +520,7 @@ def test_int64_keys_give_the_same_search(texture, gpu_lanes):
         cur[:, :3] = rng.integers(0, 256, (32, 3), dtype=np.uint8)
     else:
         prev, cur = np.zeros((32, 160), np.uint8), np.full((32, 160), 255, np.uint8)
-    narrow = wc.candidate_layout(block_size, search_range, 160, 10, cooperative=True, rows=2)
+    narrow = wc.candidate_layout(block_size, search_range, 160, 10, cooperative=True, rows=2, confidence=confidence)
     assert not narrow.wide_key and narrow.threads > 1
     wide = dataclasses.replace(narrow, wide_key=True)
     assert_search_matches_reference(prev, cur, block_size, search_range, wide)
@@ -502,14 +529,16 @@ def test_int64_keys_give_the_same_search(texture, gpu_lanes):
 
 @needs_cpu
 @needs_cpu_blocks
-def test_tasks_beyond_a_thread_block_loop_over_its_lanes(gpu_lanes):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_tasks_beyond_a_thread_block_loop_over_its_lanes(confidence, gpu_lanes):
     from bbme.kernels import warp_candidates as wc
 
     rng = np.random.default_rng(22)
     prev = rng.integers(0, 256, (8, 240), dtype=np.uint8)
     cur = np.roll(prev, -5, axis=1)
     block_size, search_range = 4, 100  # 201 candidates: 51 tasks per block, over 32 lanes
-    layout = wc.candidate_layout(block_size, search_range, 240, 60, cooperative=True, max_threads=32)
+    layout = wc.candidate_layout(block_size, search_range, 240, 60, cooperative=True, max_threads=32,
+                                 confidence=confidence)
     assert layout.chunk == 1 and layout.threads == 32 and layout.tasks > layout.threads
     motion, _ = assert_search_matches_reference(prev, cur, block_size, search_range, layout)
     assert (motion[:, 2:-2] == -5).all()
@@ -527,13 +556,14 @@ CANDIDATE_EDGES = {
 @needs_cpu
 @needs_cpu_blocks
 @pytest.mark.parametrize("case", list(CANDIDATE_EDGES), ids=list(CANDIDATE_EDGES))
-def test_candidates_with_gpu_lanes_match_the_reference(case, gpu_lanes):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_candidates_with_gpu_lanes_match_the_reference(case, confidence, gpu_lanes):
     params = dict(CANDIDATE_EDGES[case])
     shape = params.pop("shape")
     g = geometry(shape, **params)
     rng = np.random.default_rng(len(case))
-    stream = get_backend(CPU).open_stream(g, variant="candidates", batch=2)
-    assert stream._candidates_layout.threads > 1
+    stream = get_backend(CPU).open_stream(g, variant="candidates", batch=2, confidence=confidence)
+    assert stream._candidates_layout.threads > 1 and stream._candidates_layout.confidence == confidence
     base = rng.integers(0, 256, (2, *shape), dtype=np.uint8)
     frames = [base, np.roll(base, 2, axis=2), rng.integers(0, 256, (2, *shape), dtype=np.uint8)]
     assert_matches_reference(run_pairs(stream, frames), frames, g)
@@ -542,7 +572,8 @@ def test_candidates_with_gpu_lanes_match_the_reference(case, gpu_lanes):
 
 @needs_cpu
 @needs_cpu_blocks
-def test_graph_of_the_candidates_search_with_gpu_lanes(gpu_lanes, monkeypatch):
+@pytest.mark.parametrize("confidence", [False, True])
+def test_graph_of_the_candidates_search_with_gpu_lanes(confidence, gpu_lanes, monkeypatch):
     from bbme.backends.warp.graph import GraphStream
 
     # The configuration a GPU runs: the graph replays the candidates search of many lanes.
@@ -550,18 +581,19 @@ def test_graph_of_the_candidates_search_with_gpu_lanes(gpu_lanes, monkeypatch):
     clip = SyntheticClip(4, height=96, width=160, seed=4)
     frames = [f[None] for f in clip]
     g = geometry(frames[0].shape[1:], block_size=8, search_range=8, scale=1)
-    stream = get_backend(CPU).open_stream(g, variant="graph")
+    stream = get_backend(CPU).open_stream(g, variant="graph", confidence=confidence)
     assert stream._candidates_layout.threads > 1
     assert_matches_reference(run_pairs(stream, frames), frames, g)
     stream.close()
 
 
 @needs_cpu
-def test_candidates_fall_back_with_a_warning_when_tiles_do_not_fit():
+@pytest.mark.parametrize("confidence", [False, True])
+def test_candidates_fall_back_with_a_warning_when_tiles_do_not_fit(confidence):
     rng = np.random.default_rng(7)
     g = geometry((128, 400), block_size=128, search_range=100, scale=1)
     with pytest.warns(RuntimeWarning, match="'candidates' cannot stage.*naive search kernel"):
-        stream = get_backend(CPU).open_stream(g, variant="candidates")
+        stream = get_backend(CPU).open_stream(g, variant="candidates", confidence=confidence)
     assert stream._candidates_kernel is None
     frames = [rng.integers(0, 256, (1, 128, 400), dtype=np.uint8) for _ in range(2)]
     assert_matches_reference(run_pairs(stream, frames), frames, g)
@@ -579,3 +611,51 @@ def test_candidates_kernel_is_built_once_per_layout():
     assert warp_candidates.match_candidates_kernel(8, first._candidates_layout) is first._candidates_kernel
     first.close()
     second.close()
+
+
+# -- confidence streams: kernels, planes ------------------------------------------------------
+
+@needs_cpu
+@pytest.mark.parametrize("variant", ["naive", "tiled", "candidates", "pruned", "split", "graph"])
+def test_confidence_kernels_load_for_confidence_streams_only(variant):
+    from bbme.kernels import warp_common, warp_naive, warp_pruned
+
+    g = geometry((40, 96), block_size=8, search_range=6, scale=1)
+    paper = get_backend(CPU).open_stream(g, variant=variant)
+    confident = get_backend(CPU).open_stream(g, variant=variant, confidence=True)
+    confidence_modules = {warp_common.texture.module, warp_naive.match_naive_confidence.module,
+                          warp_pruned.match_pruned_confidence.module}
+    paper_modules = {module for module, _ in paper._kernel_modules()}
+    confident_modules = {module for module, _ in confident._kernel_modules()}
+    assert not paper_modules & confidence_modules
+    assert warp_common.texture.module in confident_modules
+    assert paper._maps.shape[1] == 4 and confident._maps.shape[1] == 6
+    if variant in ("naive", "pruned", "split"):
+        assert confident._match_kernel.module in confidence_modules
+    for search in ("_tiled_kernel", "_candidates_kernel"):
+        if getattr(confident, search, None) is not None:
+            # A kernel of its own, compiled with the confidence code.
+            assert getattr(confident, search) is not getattr(paper, search)
+    grid = g.grid_height * g.grid_width
+    assert confident.memory()["device"] - paper.memory()["device"] == 2 * 4 * grid
+    paper.close()
+    confident.close()
+
+
+@needs_cpu
+def test_texture_kernel_in_bands_covers_every_block_row():
+    from bbme.kernels import warp_common
+
+    # Launched over bands of block rows, as the split variant does; rows below the grid are never read.
+    rng = np.random.default_rng(31)
+    proc = rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)
+    block_size = 3
+    gh, gw = 23 // block_size, 61 // block_size
+    maps = wp.zeros((2, 6, gh, gw), dtype=wp.int32, device="cpu")
+    proc_array = wp.array(proc, dtype=wp.uint8, device="cpu")
+    for first, end in ((0, 3), (3, 4), (4, gh)):
+        wp.launch(warp_common.texture, dim=(2, end - first, 1), inputs=[first, proc_array, maps, block_size, 1],
+                  device="cpu")
+    wp.synchronize_device("cpu")
+    for b in range(2):
+        assert np.array_equal(maps.numpy()[b, 5], reference.texture(proc[b], block_size))
