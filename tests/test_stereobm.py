@@ -142,3 +142,23 @@ def test_detector_finds_a_walker_with_stereobm():
     assert last.obstacles, "no obstacle found"
     best = last.obstacles[0]
     assert any(best.x0 < x1 and x0 < best.x1 for x0, _, x1, _ in boxes), (best, boxes)
+
+
+@pytest.mark.parametrize("maps", [True, False])
+def test_confidence_stream_returns_the_reference_runner_up_and_texture_of_its_own_match(maps):
+    # Not bit-exact with the kernels: the runner-up and the texture are the reference's functions
+    # of StereoBM's own processed frames and motion field.
+    prev, cur = _shifted_pair(5, height=120, width=200)
+    geometry = Params(block_size=8, search_range=16, scale=2).geometry(prev.shape)
+    stream = get_backend("opencv-stereobm").open_stream(geometry, confidence=True)
+    assert stream.run(prev[None], maps=maps) is None
+    out = stream.run(cur[None], maps=maps)[0]
+    previous, current = stream._current, stream._previous  # swapped by the run's advance
+    motion = out.motion
+    assert motion is not None and out.cost is not None and (out.mask is not None) == maps
+    np.testing.assert_array_equal(out.second, reference.runner_up(previous[0], current[0], motion, 8, 16))
+    np.testing.assert_array_equal(out.texture, reference.texture(current[0], 8))
+    assert out.second.dtype == out.texture.dtype == np.int32 and out.second.shape == geometry.grid_shape
+    # A textured pan: the winner is unique wherever StereoBM found it.
+    inner = (slice(None), slice(5, -3))
+    assert (out.second[inner] > out.cost[inner]).mean() > 0.9
