@@ -115,15 +115,24 @@ search_key least_key8(search_keys8 keys)
     return min(two.x, two.y);
 }
 
-/* The least SAD among the keys more than one pixel from the winner's motion (UINT_MAX if none). */
-uint least_far_sad8(search_keys8 keys, int winner_motion)
+/* Lane by lane, the SAD of each key unless its rank is one of the three given (the winner's and its
+ * neighbours'), else UINT_MAX. "No candidate" keys give a SAD above every real one (at least
+ * KEY_NONE >> RANK_BITS, or UINT_MAX), never a neighbour's rank. */
+uint8 far_sads8(search_keys8 keys, uint rank_a, uint rank_b, uint rank_c)
 {
-    const int8 rank = convert_int8(keys & (search_keys8)(RANK_MASK));
-    const int8 magnitude = (rank + 1) >> 1;
-    const int8 m = (rank & 1) != 0 ? -magnitude : magnitude; /* motion_of_rank() lane by lane */
-    const int8 far = (convert_int8(abs(m - (int8)(winner_motion))) > 1)
-                     & convert_int8(keys != (search_keys8)(KEY_NONE));
-    const uint8 sad = select((uint8)(UINT_MAX), convert_uint8(keys >> RANK_BITS), far);
+    const uint8 rank = convert_uint8(keys & (search_keys8)(RANK_MASK));
+    const int8 far = as_int8(rank != (uint8)(rank_a)) & as_int8(rank != (uint8)(rank_b)) & as_int8(rank != (uint8)(rank_c));
+    return select((uint8)(UINT_MAX), convert_uint8_sat(keys >> RANK_BITS), far);
+}
+
+/* The least SAD more than one pixel from the winner among both keys of every lane; at least
+ * NO_SAD when there is none. */
+#define NO_SAD ((uint)min((search_key)UINT_MAX, KEY_NONE >> RANK_BITS))
+uint least_far_sad(search_keys8 first, search_keys8 second, int winner_motion)
+{
+    const uint rank_a = motion_rank(winner_motion), rank_b = motion_rank(winner_motion - 1);
+    const uint rank_c = motion_rank(winner_motion + 1);
+    const uint8 sad = min(far_sads8(first, rank_a, rank_b, rank_c), far_sads8(second, rank_a, rank_b, rank_c));
     const uint4 four = min(sad.lo, sad.hi);
     const uint2 two = min(four.lo, four.hi);
     return min(two.x, two.y);
@@ -232,13 +241,13 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
 #ifdef CONFIDENCE
         const search_key winner = min(least_key8(first_keys), tail[0]);
         const int winner_motion = key_motion(winner);
-        uint second = min(least_far_sad8(first_keys, winner_motion), least_far_sad8(second_keys, winner_motion));
+        uint second = least_far_sad(first_keys, second_keys, winner_motion);
         for (int k = 0; k < 4; ++k)
             if (tail[k] != KEY_NONE && abs(key_motion(tail[k]) - winner_motion) > 1)
                 second = min(second, key_sad(tail[k]));
         maps[MAP_AT(b, PLANE_MOTION, i)] = winner_motion;
         maps[MAP_AT(b, PLANE_COST, i)] = (int)key_sad(winner);
-        maps[MAP_AT(b, PLANE_SECOND, i)] = second == UINT_MAX ? NO_RUNNER_UP : (int)second;
+        maps[MAP_AT(b, PLANE_SECOND, i)] = second >= NO_SAD ? NO_RUNNER_UP : (int)second;
 #else
         maps[MAP_AT(b, PLANE_MOTION, i)] = motion_of_rank((int)rank);
         maps[MAP_AT(b, PLANE_COST, i)] = (int)sad;
