@@ -6,7 +6,9 @@ steps 4b and 4c, ``second`` and ``texture``, downloaded every frame), and
 times the whole pipeline (``Stream.run(frames, maps=False)``) and the match
 step alone (synchronized) of each in alternating rounds, so that the load of
 a shared machine weighs on both alike. Prints the median of each and the
-ratio::
+ratio, and the pipeline's CPU time a frame (every thread of the process, the
+device's included on a CPU device: less sensitive to other processes than
+the wall clock)::
 
     python bench/confidence_cost.py --backends opencl:0:0 --variants cpu --rounds 7
 """
@@ -30,15 +32,16 @@ def open_primed(name: str, variant: str, config: benchmark.BenchConfig, *, confi
     return stream, feeder
 
 
-def time_pipeline(stream, feeder, frames: int) -> list[float]:
-    """Seconds of each of ``frames`` whole frames."""
+def time_pipeline(stream, feeder, frames: int) -> tuple[list[float], float]:
+    """Seconds of each of ``frames`` whole frames, and the process's CPU seconds a frame over them."""
     times = []
+    cpu = time.process_time()
     for _ in range(frames):
         batch = feeder.next()
         start = time.perf_counter()
         stream.run(batch, maps=False)
         times.append(time.perf_counter() - start)
-    return times
+    return times, (time.process_time() - cpu) / frames
 
 
 def time_match(stream, feeder, frames: int) -> list[float]:
@@ -62,13 +65,16 @@ def measure(name: str, variant: str, config: benchmark.BenchConfig, *, rounds: i
     streams = {kind: open_primed(name, variant, config, confidence=kind == "confidence")
                for kind in ("paper", "confidence")}
     pipeline = {kind: [] for kind in streams}
+    cpu = {kind: [] for kind in streams}
     match = {kind: [] for kind in streams}
     try:
         for stream, feeder in streams.values():  # warm up, untimed
             time_pipeline(stream, feeder, max(2, frames // 10))
         for _ in range(rounds):
             for kind, (stream, feeder) in streams.items():
-                pipeline[kind] += time_pipeline(stream, feeder, frames)
+                times, cpu_per_frame = time_pipeline(stream, feeder, frames)
+                pipeline[kind] += times
+                cpu[kind].append(cpu_per_frame)
                 match[kind] += time_match(stream, feeder, max(1, frames // 4))
     finally:
         for stream, _ in streams.values():
@@ -77,8 +83,10 @@ def measure(name: str, variant: str, config: benchmark.BenchConfig, *, rounds: i
     for kind in streams:
         row[f"{kind} ms"] = statistics.median(pipeline[kind]) * 1e3
         row[f"{kind} match ms"] = statistics.median(match[kind]) * 1e3
+        row[f"{kind} cpu ms"] = statistics.median(cpu[kind]) * 1e3
     row["pipeline x"] = row["confidence ms"] / row["paper ms"]
     row["match x"] = row["confidence match ms"] / row["paper match ms"]
+    row["cpu x"] = row["confidence cpu ms"] / row["paper cpu ms"]
     row["confidence fps"] = 1e3 / row["confidence ms"]
     return row
 

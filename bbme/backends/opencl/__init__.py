@@ -18,6 +18,11 @@ Kernel variants (see ``VARIANTS``), each bit-exact with :mod:`bbme.reference`:
 ``pruned``
     exact successive elimination: a candidate whose bound
     ``|sum(block) - sum(candidate)|`` cannot beat the best so far is skipped.
+
+Every variant also serves confidence streams (``confidence=True``: the
+runner-up cost and the texture of docs/ALGORITHM.md steps 4b and 4c), in the
+same pass as its search and bit-exact too; each kernel's comment says why.
+Their code is compiled for confidence streams only (``CONFIDENCE``).
 """
 
 from __future__ import annotations

@@ -2,7 +2,10 @@
 
 Warp is imported only when a ``warp`` backend is probed or opened. Each
 variant is a stream class in its own module, listed in
-:attr:`WarpBackend.VARIANTS`; some run on one kind of device only.
+:attr:`WarpBackend.VARIANTS`; some run on one kind of device only. Every
+variant also serves confidence streams (``confidence=True``: docs/ALGORITHM.md
+steps 4b and 4c), bit-exact, with kernels of their own that only confidence
+streams compile.
 """
 
 from __future__ import annotations

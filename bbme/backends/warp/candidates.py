@@ -17,7 +17,8 @@ class CandidatesStream(NaiveStream):
     enabled; otherwise the CPU runs one lane per thread block, which loops
     over the tasks. A geometry whose tiles cannot fit in shared memory even
     for a single block (very large S with a wide search) runs the naive
-    kernel instead, with a warning.
+    kernel instead, with a warning. A confidence stream's layout keeps every
+    candidate's key in shared memory for the runner-up's second reduction.
     """
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
