@@ -69,8 +69,7 @@ class WarpStream(Stream):
         self._proc = [self._device_array(f"proc{i}", (batch, g.proc_height, g.proc_width), wp.uint8)
                       for i in range(2)]
         self._cur = 0  # index in _proc of the current frame; the other is the previous one
-        self.planes = 6 if self.confidence else 4
-        maps_shape = (batch, self.planes, g.grid_height, g.grid_width)
+        maps_shape = (batch, 6 if self.confidence else 4, g.grid_height, g.grid_width)
         self._maps = self._device_array("maps", maps_shape, wp.int32)
         self._summary = self._device_array("summary", (batch, summary_len), wp.int32)
 
