@@ -17,7 +17,8 @@ class CandidatesStream(NaiveStream):
     enabled; otherwise the CPU runs one lane per thread block, which loops
     over the tasks. A geometry whose tiles cannot fit in shared memory even
     for a single block (very large S with a wide search) runs the naive
-    kernel instead, with a warning.
+    kernel instead, with a warning. A confidence stream's layout keeps every
+    candidate's key in shared memory for the runner-up's second reduction.
     """
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
@@ -32,7 +33,8 @@ class CandidatesStream(NaiveStream):
         cooperative = bool(device.is_cuda) or bool(getattr(wp.config, "enable_cpu_blocks", False))
         self._candidates_layout = warp_candidates.candidate_layout(
             g.block_size, reach, g.proc_width, g.grid_width, cooperative=cooperative,
-            rows=batch * g.grid_height, multiprocessors=max(1, getattr(device, "sm_count", 0) or 1))
+            rows=batch * g.grid_height, multiprocessors=max(1, getattr(device, "sm_count", 0) or 1),
+            confidence=confidence)
         if self._candidates_layout is None:
             self.warn_naive_fallback("candidates", g, warp_candidates.SHARED_BUDGET)
             self._candidates_kernel = None

@@ -5,8 +5,9 @@ while the kernel runs, so launches over disjoint bands of rows from several
 host threads run in parallel. This variant cuts the block rows into one band
 per logical core; the calling thread runs the last band and waits for the
 others. Per band, preprocessing and block sums run as one job (a band of
-block rows needs only its own processed rows), then the block search as a
-second. The reduction's tile kernels stay on the calling thread.
+block rows needs only its own processed rows; for a confidence stream the
+texture of its blocks too), then the block search as a second. The
+reduction's tile kernels stay on the calling thread.
 
 Warp 1.19 documents no launches from several threads, and its CPU kernels
 keep one static pointer per module (see :mod:`bbme.backends.warp.device_lock`),
@@ -43,7 +44,7 @@ class SplitStream(PrunedStream):
         parts = min(self.workers, rows)
         #: (first, end) block rows of each band.
         self.bands = [(rows * i // parts, rows * (i + 1) // parts) for i in range(parts)]
-        self._band_kernels = [warp_bands.band_kernels(i) for i in range(parts)]
+        self._band_kernels = [warp_bands.band_kernels(i, confidence) for i in range(parts)]
         # Threads are started once here; a frame only hands them work.
         self._pool = (ThreadPoolExecutor(max_workers=parts - 1, thread_name_prefix="bbme-warp-split")
                       if parts > 1 else None)
@@ -56,7 +57,7 @@ class SplitStream(PrunedStream):
 
     def _kernel_modules(self):
         # The band copies replace the shared preprocessing and search kernels; the reduction stays.
-        shared = {self._common.preprocess.module, self._match_kernel.module}
+        shared = {self._common.preprocess.module, self._common.texture.module, self._match_kernel.module}
         return [entry for entry in super()._kernel_modules() if entry[0] not in shared]
 
     def _load(self) -> None:
@@ -75,11 +76,14 @@ class SplitStream(PrunedStream):
         # The last band also takes the processed rows below the block grid.
         y0, y1 = first * s, (end * s if end < g.grid_height else g.proc_height)
         # lanes = 1: one CPU thread per row (see WarpStream._launch_strided).
-        return [
+        launches = [
             self._record(kernels.preprocess, y0, y1 - y0, 1, [self._frames, proc, g.channels, g.scale, 1]),
             self._record(kernels.column_sums, first, end - first, 1, [proc, self._columns, s, 1]),
             self._record(kernels.window_sums, first, end - first, 1, [self._columns, sums, s, 1]),
         ]
+        if self.confidence:
+            launches.append(self._record(kernels.texture, first, end - first, 1, [proc, self._maps, s, 1]))
+        return launches
 
     def _record_match(self, cur: int, band: int):
         first, end = self.bands[band]
