@@ -170,6 +170,8 @@ class World:
         """Per walker, far to near: (k, foot, to_camera, right, distance, rect) for those that may be seen."""
         out = []
         for k, path in enumerate(self.paths):
+            if not path.walker.visible:
+                continue
             foot = path.positions(time)[0]
             to_camera = np.array([origin[0] - foot[0], origin[2] - foot[1]])
             distance = float(np.linalg.norm(to_camera))

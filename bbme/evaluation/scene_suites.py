@@ -165,7 +165,8 @@ def _walkers(rng, config, camera: Camera, duration: float) -> tuple:
                       direction=direction, speed=_r(rng, 0.7, 1.6), angle=_r(rng, -15, 15, 1), **looks)
 
     if config.startswith("empty"):
-        return ()
+        # A follow camera without anyone to see still follows someone: a path nobody walks visibly.
+        return (followed(_sign(rng), visible=False),) if camera.motion == "follow" else ()
     table = {
         "approaching-near": lambda: (approaching(1.8, 2.8, 0.8, 1.7, **_person(rng)),),
         "approaching-far": lambda: (approaching(5.0, 8.0, 0.5, 1.0, **_person(rng)),),
@@ -215,7 +216,7 @@ def _floor_texture(rng, style, richness) -> Texture:
     colour = _floor_colour(rng)
     if richness == "poor" or style == "bare":
         return Texture("natural", colour, _r(rng, 0.03, 0.12), _r(rng, 0.5, 2.0))
-    contrast = _r(rng, 0.45, 0.8) if richness == "rich" else _r(rng, 0.2, 0.45)
+    contrast = _r(rng, 0.35, 0.65) if richness == "rich" else _r(rng, 0.15, 0.35)
     if style == "patterned":
         return Texture("tiles", colour, contrast, _r(rng, 0.15, 0.35))
     kinds = {"corridor": ("tiles", "natural"), "office": ("natural", "wood"), "warehouse": ("natural",),

@@ -51,7 +51,7 @@ MIN_BOX_SIZE = 4
 LABEL_RATE = 0.2
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=8)
 def _world(spec: SceneSpec) -> World:
     return World(spec)
 
@@ -105,6 +105,8 @@ def motion_labels(spec: SceneSpec) -> list[dict[int, str]]:
     camera_velocity = (camera_positions(cam, times + dt / 2) - camera_positions(cam, times - dt / 2))[:, [0, 2]] / dt
     labels: list[dict[int, str]] = [{} for _ in range(spec.frames)]
     for k, walker in enumerate(spec.walkers):
+        if not walker.visible:
+            continue
         path = walker_path(spec, k)
         offset = path.positions(times) - camera_now
         sight = offset / np.maximum(np.linalg.norm(offset, axis=1, keepdims=True), 1e-9)
@@ -176,7 +178,7 @@ class _LazyTruth(Mapping):
 
     def _all(self) -> dict[int, list[TruthBox]]:
         if self._boxes is None:
-            self._boxes = truth(self._spec) if self._spec.walkers else {}
+            self._boxes = truth(self._spec) if any(w.visible for w in self._spec.walkers) else {}
         return self._boxes
 
     def __getitem__(self, index):
@@ -210,7 +212,7 @@ def make_sequence(spec: SceneSpec, *, name: str | None = None) -> Sequence:
 def default_name(spec: SceneSpec) -> str:
     """``<camera>-<walker paths or "empty">-<6 hex digits of the spec's digest>``."""
     digest = hashlib.sha1(json.dumps(spec_to_dict(spec), sort_keys=True).encode()).hexdigest()[:6]
-    paths = "+".join(w.path for w in spec.walkers) or "empty"
+    paths = "+".join(w.path for w in spec.walkers if w.visible) or "empty"
     return f"{spec.camera.motion}-{paths}-{digest}"
 
 

@@ -30,6 +30,7 @@ Kinds (``Texture.kind``):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -119,19 +120,29 @@ class _Grid:
 def _noise(rng, grid: _Grid, *, largest: float, slope: float = 1.0, stretch: float = 1.0) -> np.ndarray:
     """Periodic noise of unit deviation with a 1/f**slope spectrum, fading above ``largest`` metres.
 
-    ``stretch`` > 1 elongates the grain along the columns (wood).
+    ``stretch`` > 1 elongates the grain along the columns (wood). Drawn
+    straight in the frequency domain: random complex coefficients shaped by
+    the spectrum, one inverse FFT.
     """
-    n = grid.n
-    white = rng.standard_normal((n, n), np.float32)
-    fx = (sfft.rfftfreq(n, d=1.0 / grid.tpm)[None, :] * stretch).astype(np.float32)
-    fy = sfft.fftfreq(n, d=1.0 / grid.tpm)[:, None].astype(np.float32)
+    amplitude = _spectrum(grid.n, grid.tpm, largest, slope, stretch)
+    coefficients = np.empty(amplitude.shape, np.complex64)
+    coefficients.real = rng.standard_normal(amplitude.shape, np.float32) * amplitude
+    coefficients.imag = rng.standard_normal(amplitude.shape, np.float32) * amplitude
+    field = sfft.irfft2(coefficients, s=(grid.n, grid.n), overwrite_x=True)
+    return field / (field.std() + np.float32(1e-12))
+
+
+@functools.lru_cache(maxsize=64)
+def _spectrum(n: int, tpm: float, largest: float, slope: float, stretch: float) -> np.ndarray:
+    fx = (sfft.rfftfreq(n, d=1.0 / tpm)[None, :] * stretch).astype(np.float32)
+    fy = sfft.fftfreq(n, d=1.0 / tpm)[:, None].astype(np.float32)
     f = np.sqrt(fx * fx + fy * fy)
     f0 = np.float32(1.0 / largest)
     safe = np.maximum(f, f0 * np.float32(1e-3))
     amplitude = safe ** np.float32(-slope) * (np.float32(1.0) - np.exp(-(safe / f0) ** 2))
     amplitude[0, 0] = 0.0
-    field = sfft.irfft2(sfft.rfft2(white) * amplitude, s=(n, n))
-    return field / (field.std() + np.float32(1e-12))
+    amplitude.setflags(write=False)
+    return amplitude
 
 
 def _smooth_step(distance: np.ndarray, width: float) -> np.ndarray:
@@ -146,11 +157,17 @@ def _colour(c) -> np.ndarray:
 def _natural(t: Texture, rng, g: _Grid) -> np.ndarray:
     blotches = _noise(rng, g, largest=t.scale, slope=1.6)
     grain = _noise(rng, g, largest=t.scale / 8, slope=0.8)
-    tint = np.stack([_noise(rng, g, largest=t.scale, slope=1.6) for _ in range(3)], axis=-1)
-    pores = (_noise(rng, g, largest=0.02, slope=0.5) > 2.3).astype(np.float32)
-    amp = 55.0 * t.contrast
-    lum = amp * (0.8 * blotches + 0.45 * grain) - (10 + 30 * t.contrast) * pores
-    return _colour(t.colour) + lum[..., None] + 0.12 * amp * tint
+    hue = _noise(rng, g, largest=t.scale, slope=1.6)
+    pores = _noise(rng, g, largest=0.02, slope=0.5) > 2.3
+    amp = np.float32(55.0 * t.contrast)
+    lum = amp * (np.float32(0.55) * blotches + np.float32(0.6) * grain) - np.float32(10 + 30 * t.contrast) * pores
+    # The hue drifts a little across the surface: toward blue on one side, toward red on the other.
+    tint = np.float32(0.1) * amp * hue
+    image = np.repeat((_colour(t.colour)[0, 0] * np.ones(1, np.float32))[None, None, :], 1, axis=0)
+    image = image + lum[..., None]
+    image[..., 0] += tint
+    image[..., 2] -= tint
+    return image
 
 
 def _wood(t: Texture, rng, g: _Grid) -> np.ndarray:
@@ -191,15 +208,17 @@ def _stripes(t: Texture, rng, g: _Grid) -> np.ndarray:
 
 def _cells(t: Texture, rng, g: _Grid, width: float, height: float, offset_rows: bool):
     """Per-cell index, distance to the nearest cell edge (metres) and cell count, for tiles and bricks."""
-    rows = np.floor(g.h / height).astype(np.int32)
-    u = g.u + np.where(offset_rows & (rows % 2 == 1), width / 2, 0.0)
-    cols = np.floor(u / width).astype(np.int32)
-    du = np.mod(u, width)
-    dv = np.mod(g.h, height)
+    width, height = np.float32(width), np.float32(height)
+    rows = np.floor(g.h / height)
+    shift = (rows % 2 == 1) * (width / 2) if offset_rows else np.float32(0)
+    u = g.u + shift
+    cols = np.floor(u / width)
+    du = u - cols * width
+    dv = g.h - rows * height
     edge = np.minimum(np.minimum(du, width - du), np.minimum(dv, height - dv))
-    ncols = int(round(TILE_METRES / width))
-    nrows = int(round(TILE_METRES / height))
-    index = (rows % nrows) * ncols + (cols % ncols)
+    ncols = int(round(TILE_METRES / float(width)))
+    nrows = int(round(TILE_METRES / float(height)))
+    index = (rows.astype(np.int32) % nrows) * ncols + (cols.astype(np.int32) % ncols)
     return index, edge, ncols * nrows
 
 
@@ -218,11 +237,12 @@ def _bricks(t: Texture, rng, g: _Grid) -> np.ndarray:
     height = g.fit(width / 3)
     index, edge, count = _cells(t, rng, g, width, height, offset_rows=True)
     tone = rng.normal(0, 1, (count, 3)).astype(np.float32)
-    brick = _colour(t.colour) + t.contrast * (18.0 * tone[index][..., :1] + 6.0 * tone[index])
-    brick = brick + 10.0 * t.contrast * _noise(rng, g, largest=0.1)[..., None]
+    # One shade per brick, a slight tint per brick, grain across all of them.
+    tone = np.float32(t.contrast) * (np.float32(18.0) * tone[:, :1] + np.float32(6.0) * tone) + _colour(t.colour)[0]
+    brick = tone[index] + (np.float32(10.0 * t.contrast) * _noise(rng, g, largest=0.1))[..., None]
     mortar = np.float32(np.mean(t.colour) * 0.6 + 90)
-    m = (1.0 - _smooth_step(edge - 0.006, 1.0 / g.tpm))[..., None]
-    return brick * (1 - m) + mortar * m
+    m = (1.0 - _smooth_step(edge - np.float32(0.006), np.float32(1.0 / g.tpm)))[..., None]
+    return brick + (mortar - brick) * m
 
 
 def _shelving(t: Texture, rng, g: _Grid) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from .sampling import Atlas, mip_levels
-from .scene_checks import check_choice, check_number
+from .scene_checks import check_bool, check_choice, check_number
 
 __all__ = ["WALKER_PATHS", "CLOTHING", "Walker", "WalkerPath", "Figure", "PART_SKIN", "FIGURE_HALF_WIDTH",
            "FIGURE_TOP"]
@@ -74,6 +74,10 @@ class Walker:
         has an amplitude of ``4 + 40 * contrast`` levels.
     clothing : str
         Shirt pattern, one of :data:`CLOTHING`.
+    visible : bool
+        False makes the walker a path only: never drawn, never in the truth.
+        A ``follow`` camera following an invisible walker gives a walker-free
+        sequence with a follow camera's motion.
     """
 
     path: str = "crossing"
@@ -85,6 +89,7 @@ class Walker:
     height: float = 1.75
     contrast: float = 0.5
     clothing: str = "plain"
+    visible: bool = True
 
     def __post_init__(self) -> None:
         check_choice("walker path", self.path, WALKER_PATHS)
@@ -99,6 +104,7 @@ class Walker:
         object.__setattr__(self, "height", check_number("walker height", self.height, minimum=0.8, maximum=2.2))
         object.__setattr__(self, "contrast", check_number("walker contrast", self.contrast, minimum=0.0, maximum=1.0))
         check_choice("walker clothing", self.clothing, CLOTHING)
+        object.__setattr__(self, "visible", check_bool("walker visible", self.visible))
 
 
 class WalkerPath:
