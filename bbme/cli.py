@@ -16,6 +16,7 @@ COMMANDS = {
     "detect": ("bbme.commands.detect", "run the detector on a video, image folder or camera"),
     "backends": ("bbme.commands.backends", "list what can run here and why the rest cannot"),
     "bench": ("bbme.commands.bench", "benchmark every backend and kernel variant"),
+    "scenes": ("bbme.commands.scenes", "write generated sequences with ground truth (MOTChallenge layout)"),
 }
 ALIASES = {"devices": "backends"}
 

@@ -404,3 +404,28 @@ def test_bad_calls_are_rejected():
 def test_world_rebuilt_from_spec_matches_cached_render():
     scene = spec(frames=3, walkers=(S.Walker("crossing", distance=3.0, lateral=0.0),))
     assert np.array_equal(World(scene).render(2).image, S.render(scene, 2).image)
+
+
+# -- the command line ----------------------------------------------------------------------------------
+
+def test_bbme_scenes_writes_a_suite_and_never_overwrites(tmp_path):
+    import subprocess
+    import sys
+
+    def bbme(*args):
+        return subprocess.run([sys.executable, "-m", "bbme", "scenes", *map(str, args)], capture_output=True,
+                              text=True, timeout=300)
+
+    listed = bbme("--list")
+    assert listed.returncode == 0 and len(listed.stdout.splitlines()) == 6
+    out = tmp_path / "scenes"
+    done = bbme(out, "--only", "follow", "--frames", "3", "--sheets", "--no-progress")
+    assert done.returncode == 0, done.stderr
+    name = "small-s0-05-follow-followed-lr"
+    assert sorted(p.name for p in out.iterdir()) == [name, f"{name}.png"]
+    assert len(list((out / name / "img1").iterdir())) == 3 and (out / name / "gt" / "gt.txt").read_text()
+    again = bbme(out, "--only", "follow", "--frames", "3")
+    lines = [line for line in again.stderr.splitlines() if line.strip()]
+    assert again.returncode == 1 and len(lines) == 1 and "--overwrite" in lines[0]
+    bad = bbme(out, "--width", "3")
+    assert bad.returncode == 2 and "width" in bad.stderr and "Traceback" not in bad.stderr

@@ -239,9 +239,10 @@ def suite(name: str = "standard", *, seed: int = 0, width: int | None = None, he
     """
     check_choice("suite name", name, SUITES)
     seed = check_int("seed", seed, minimum=0)
-    for label, value in (("width", width), ("height", height), ("frames", frames)):
+    for label, value, lo, hi in (("width", width, 32, 4096), ("height", height, 32, 4096),
+                                 ("frames", frames, 1, 100000)):
         if value is not None:
-            check_int(label, value, minimum=1)
+            check_int(label, value, minimum=lo, maximum=hi)
     return [make_sequence(spec, name=n) for n, spec in suite_specs(name, seed=seed, width=width, height=height,
                                                                      frames=frames)]
 
