@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
                                     overwrite=args.overwrite)
             if args.sheets:
                 sheet = out_dir / f"{seq.name}.png"
-                if not cv2.imwrite(str(sheet), contact_sheet(seq)):
+                if not cv2.imwrite(str(sheet), contact_sheet(seq, count=min(4, seq.frame_count))):
                     raise OSError(f"could not write {sheet}")
         except (OSError, FileExistsError) as exc:
             bar.close()
