@@ -14,7 +14,7 @@ from bbme.evaluation import scenes as S
 from bbme.evaluation.renderer import World
 from bbme.evaluation.sequence import LABELS, TruthBox
 
-SMALL = dict(width=320, height=240, noise=1.0)
+SMALL = dict(width=320, height=240, noise=1.0, lens_blur=0.0)
 
 
 def spec(**kwargs) -> S.SceneSpec:
@@ -99,8 +99,9 @@ def test_boxes_are_the_bounding_boxes_of_the_rendered_object_ids(small_suite):
 
 def test_object_ids_cover_what_the_walkers_change_in_the_image():
     walkers = (S.Walker("crossing", distance=3.0, lateral=-0.5, contrast=0.8, clothing="check"),)
-    with_walker = spec(walkers=walkers, noise=0.0)
-    without = spec(noise=0.0)
+    unshadowed = S.Lighting(shadows=0.0)
+    with_walker = spec(walkers=walkers, noise=0.0, lighting=unshadowed)
+    without = spec(noise=0.0, lighting=unshadowed)
     frame = S.render(with_walker, 6)
     changed = np.abs(frame.image.astype(int) - S.render(without, 6).image.astype(int)).max(axis=2) > 0
     ids = frame.object_ids > 0
@@ -109,6 +110,12 @@ def test_object_ids_cover_what_the_walkers_change_in_the_image():
     # Outside the ids only the soft edge (less than half a pixel covered) differs.
     near_edge = cv2.dilate(ids.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     assert not changed[~near_edge].any()
+    # The contact shadow darkens the floor around the feet, outside the box, and leaves the truth alone.
+    shadowed = spec(walkers=walkers, noise=0.0, lighting=S.Lighting(shadows=0.6))
+    darker = S.render(shadowed, 6).image.astype(int).sum(axis=2) < frame.image.astype(int).sum(axis=2) - 3
+    box = S.truth(shadowed)[6][0]
+    assert darker[box.y1:box.y1 + 10, box.x0:box.x1].mean() > 0.5
+    assert S.truth(shadowed) == S.truth(with_walker)
 
 
 def test_occluded_walker_box_covers_only_its_visible_part():

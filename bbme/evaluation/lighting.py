@@ -97,6 +97,9 @@ class Lighting:
     gloss_width : float, radians
         Angular spread of those reflections (0.01..0.5; small is a polished floor).
     spots : tuple of LightSpot
+    shadows : float
+        Darkening of the floor right under a walker (0..0.8): a soft round
+        contact shadow that moves with the walker but is not part of its box.
     """
 
     ambient: float = 0.55
@@ -107,11 +110,12 @@ class Lighting:
     gloss: float = 0.0
     gloss_width: float = 0.06
     spots: tuple = ()
+    shadows: float = 0.35
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("ambient", 0.0, 1.0), ("lamp_spacing", 0.5, 20.0), ("exposure", 0.3, 2.0),
                              ("flicker", 0.0, 0.2), ("flicker_hz", 1.0, 1000.0), ("gloss", 0.0, 200.0),
-                             ("gloss_width", 0.01, 0.5)):
+                             ("gloss_width", 0.01, 0.5), ("shadows", 0.0, 0.8)):
             object.__setattr__(self, name, check_number(f"lighting {name}", getattr(self, name), minimum=lo,
                                                         maximum=hi))
         object.__setattr__(self, "spots", check_tuple_of("lighting spots", self.spots, LightSpot))

@@ -272,12 +272,28 @@ class World:
                 ca, cb = spot.centre(time)
                 r2 = (a[idx] - np.float32(ca)) ** 2 + (b[idx] - np.float32(cb)) ** 2
                 colour[idx] += (np.float32(spot.strength) * np.exp(-r2 / np.float32(2 * spot.radius ** 2)))[:, None]
-        if self.spec.lighting.gloss > 0:
-            idx = np.nonzero(surface == SURFACES.index("floor"))[0]
-            if idx.size:
-                colour[idx] += self._gloss((px[idx], py[idx], pz[idx]), (dx[idx], dy[idx], dz[idx]),
-                                           length[idx])[:, None]
+        floor = np.nonzero(surface == SURFACES.index("floor"))[0] if (
+            self.spec.lighting.gloss > 0 or self.spec.lighting.shadows > 0) else ()
+        if len(floor) and self.spec.lighting.shadows > 0:
+            colour[floor] *= self._shadows(time, px[floor], pz[floor])[:, None]
+        if len(floor) and self.spec.lighting.gloss > 0:
+            colour[floor] += self._gloss((px[floor], py[floor], pz[floor]), (dx[floor], dy[floor], dz[floor]),
+                                         length[floor])[:, None]
         return colour
+
+    def _shadows(self, time: float, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Light left on floor points under the walkers' soft round contact shadows."""
+        strength = np.float32(self.spec.lighting.shadows)
+        light = np.ones(x.shape, np.float32)
+        for path, figure in zip(self.paths, self.figures):
+            if not path.walker.visible:
+                continue
+            fx, fz = path.positions(time)[0]
+            sigma = 0.15 * figure.height
+            d2 = (x - np.float32(fx)) ** 2 + (z - np.float32(fz)) ** 2
+            near = np.nonzero(d2 < np.float32(9 * sigma * sigma))[0]
+            light[near] *= 1 - strength * np.exp(-d2[near] / np.float32(2 * sigma * sigma))
+        return light
 
     def _gloss(self, points, d, length) -> np.ndarray:
         """Lamp reflections on the floor: a Phong lobe about each ray's mirror direction."""
@@ -320,6 +336,8 @@ class World:
         gain = np.float32(self.gains[index] * spec.lighting.exposure)
         radiance *= (self.vignette * gain)[:, None]
         image = radiance.reshape(self.height, self.width, 3)
+        if spec.lens_blur > 0:
+            image = cv2.GaussianBlur(image, (0, 0), spec.lens_blur, borderType=cv2.BORDER_REPLICATE)
         if spec.noise > 0:
             rng = np.random.default_rng([spec.seed, STREAM_NOISE, index])
             image += rng.standard_normal(image.shape, np.float32) * np.float32(spec.noise)

@@ -49,6 +49,10 @@ class SceneSpec:
     motion_blur : float
         Shutter open for this fraction of the frame interval (0..1), so
         whatever moves in the image smears; 0 is a sharp frame.
+    lens_blur : float
+        Standard deviation in pixels of the optics' blur (0..3; a webcam's
+        lens is not pixel-sharp). Applied to the whole frame; truth boxes are
+        the walkers' pixels before it.
     width, height : int
         Frame size in pixels (32..4096).
     fps : float
@@ -67,6 +71,7 @@ class SceneSpec:
     noise: float = 2.0
     jpeg_quality: int | None = None
     motion_blur: float = 0.0
+    lens_blur: float = 0.5
     width: int = 640
     height: int = 480
     fps: float = 30.0
@@ -87,6 +92,7 @@ class SceneSpec:
                                                                maximum=100))
         object.__setattr__(self, "motion_blur", check_number("motion_blur", self.motion_blur, minimum=0.0,
                                                              maximum=1.0))
+        object.__setattr__(self, "lens_blur", check_number("lens_blur", self.lens_blur, minimum=0.0, maximum=3.0))
         object.__setattr__(self, "width", check_int("width", self.width, minimum=32, maximum=4096))
         object.__setattr__(self, "height", check_int("height", self.height, minimum=32, maximum=4096))
         object.__setattr__(self, "fps", check_number("fps", self.fps, minimum=1.0, maximum=240.0))

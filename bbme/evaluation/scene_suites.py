@@ -27,7 +27,7 @@ from .walkers import CLOTHING, Walker
 __all__ = ["SUITES", "suite_specs", "STYLES", "WALKER_CONFIGS", "FOLLOW_CONFIGS"]
 
 SUITES = {
-    "standard": "every camera motion, walker-free and with every walker path, across room styles (90 frames)",
+    "standard": "every camera motion, walker-free and with every walker path, across room styles (56 sequences of 90 frames)",
     "small": "six short 320x240 sequences covering the camera motions and walker paths, for tests (24 frames)",
 }
 
@@ -35,7 +35,7 @@ STYLES = ("corridor", "office", "warehouse", "hall", "bare", "patterned")
 
 #: Walker configurations used with every camera motion except ``follow``.
 WALKER_CONFIGS = ("approaching-near", "approaching-far", "crossing-lr-near", "crossing-rl-far", "receding",
-                  "pair", "low-contrast")
+                  "pair", "crowd", "low-contrast")
 
 #: Walker configurations of the ``follow`` camera.
 FOLLOW_CONFIGS = ("followed-lr", "followed-rl", "followed-and-approaching", "followed-low-contrast")
@@ -87,7 +87,8 @@ def _draw(rng, motion, config, place, *, seed, width, height, frames, small) -> 
 
 
 def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) -> SceneSpec:
-    fps = 30.0
+    # Most robot cameras run at 30 fps; some at 25 or 15.
+    fps = 30.0 if small else float(rng.choice([30.0, 30.0, 30.0, 25.0, 15.0]))
     duration = frames / fps
     camera = _camera(rng, motion)
     style = STYLES[(place + (place // len(STYLES))) % len(STYLES)]
@@ -98,11 +99,12 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
     walkers = _walkers(rng, config, camera, duration)
     room = _room(rng, style, richness, camera, walkers, duration)
     lighting = _lighting(rng, style, room)
-    noise = float(rng.uniform(1.0, 4.0))
+    noise = float(rng.uniform(1.0, 5.0))
     jpeg = int(rng.integers(55, 92)) if rng.random() < 0.25 else None
     blur = float(rng.uniform(0.3, 0.7)) if (rng.random() < 0.2 and not small) else 0.0
     return SceneSpec(camera=camera, room=room, walkers=walkers, lighting=lighting, noise=round(noise, 2),
-                     jpeg_quality=jpeg, motion_blur=round(blur, 2), width=width, height=height, fps=fps,
+                     jpeg_quality=jpeg, motion_blur=round(blur, 2), lens_blur=_r(rng, 0.3, 1.0),
+                     width=width, height=height, fps=fps,
                      frames=frames, seed=int(rng.integers(2**31)))
 
 
@@ -115,7 +117,7 @@ def _sign(rng) -> int:
 
 
 def _camera(rng, motion) -> Camera:
-    common = dict(hfov=_r(rng, 52, 70, 1), height=_r(rng, 0.6, 1.2), pitch=_r(rng, -6, 2, 1),
+    common = dict(hfov=_r(rng, 50, 80, 1), height=_r(rng, 0.6, 1.2), pitch=_r(rng, -6, 2, 1),
                   vignetting=_r(rng, 0.05, 0.35))
     if motion == "static":
         return Camera("static", **common)
@@ -174,6 +176,7 @@ def _walkers(rng, config, camera: Camera, duration: float) -> tuple:
         "crossing-rl-far": lambda: (crossing(-1, False),),
         "receding": lambda: (receding(),),
         "pair": lambda: (approaching(2.0, 4.0, 0.8, 1.5, **_person(rng)), crossing(_sign(rng), False)),
+        "crowd": lambda: (crossing(+1, True), crossing(-1, False), approaching(4.0, 7.0, 0.6, 1.2, **_person(rng))),
         "low-contrast": lambda: (approaching(2.5, 4.0, 0.7, 1.4, **_person(rng, low_contrast=True)),),
         "followed-lr": lambda: (followed(+1, **_person(rng)),),
         "followed-rl": lambda: (followed(-1, **_person(rng)),),
@@ -284,7 +287,8 @@ def _lighting(rng, style, room: Room) -> Lighting:
         start = (_r(rng, 1.0, 6.0), _r(rng, 0.5, 1.8)) if surface != "floor" else (_r(rng, -1, 1), _r(rng, 2, 6))
         velocity = (_sign(rng) * _r(rng, 0.2, 1.2), _r(rng, -0.2, 0.2))
         spots = (LightSpot(surface, start, velocity, radius=_r(rng, 0.2, 0.6), strength=_r(rng, 30, 90, 1)),)
-    return Lighting(ambient=_r(rng, 0.35, 0.8), lamp_spacing=_r(rng, 2.0, 4.0), exposure=_r(rng, 0.8, 1.15),
+    return Lighting(ambient=_r(rng, 0.35, 0.8), lamp_spacing=_r(rng, 2.0, 4.0), exposure=_r(rng, 0.55, 1.2),
+                    shadows=_r(rng, 0.15, 0.5),
                     flicker=_r(rng, 0.01, 0.05, 3) if rng.random() < 0.35 else 0.0,
                     flicker_hz=100.0 if rng.random() < 0.5 else 120.0,
                     gloss=_r(rng, 20, 70, 1) if glossy else 0.0, gloss_width=_r(rng, 0.03, 0.1, 3), spots=spots)

@@ -225,7 +225,7 @@ def suite(name: str = "standard", *, seed: int = 0, width: int | None = None, he
     name : str
         ``"standard"``: every camera motion without walkers (rich and poor
         textures) and with every walker configuration, across room styles,
-        distractors and sensors (51 sequences, 640x480, 90 frames at 30 fps).
+        distractors and sensors (56 sequences, 640x480, 90 frames at 30, 25 or 15 fps).
         ``"small"``: six 320x240 sequences of 24 frames for tests.
     seed : int
         Another seed, another draw of every parameter.
