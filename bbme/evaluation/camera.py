@@ -189,8 +189,9 @@ class CameraPath:
         if frames + 2 >= 3:
             # Vibration is not white: neighbouring frames are correlated a little.
             jitter = (jitter + 0.6 * np.roll(jitter, 1, axis=1) + 0.6 * np.roll(jitter, -1, axis=1)) / math.sqrt(1.72)
+        # Rows: pitch (a robot rolling over the floor nods most), yaw, roll (stated at the image's edge).
         amplitude = camera.shake / focal
-        self._shake = jitter * np.array([[0.5 * amplitude], [amplitude], [camera.shake / (width / 2.0) * 0.5]])
+        self._shake = jitter * np.array([[amplitude], [0.5 * amplitude], [0.5 * camera.shake / (width / 2.0)]])
 
     def _yaw_of(self, times: np.ndarray, target) -> np.ndarray:
         cam = self.camera

@@ -55,8 +55,12 @@ class RenderedFrame:
 
 
 def texels_per_metre(focal: float) -> int:
-    """Texture resolution: about one texel per pixel at 1.2 m, a power of two (32..512)."""
-    return int(2 ** np.clip(math.floor(math.log2(focal / 1.2)), 5, 9))
+    """Texture resolution: about one texel per pixel at 1.2 m, a power of two (32..256).
+
+    256 (a 1024-texel tile) keeps building a scene to about a second; closer
+    surfaces in larger frames are magnified, a little soft, as through a webcam's lens.
+    """
+    return int(2 ** np.clip(math.floor(math.log2(focal / 1.2)), 5, 8))
 
 
 class World:

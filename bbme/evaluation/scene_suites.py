@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .camera import Camera
+from .camera import Camera, camera_positions
 from .lighting import Lighting, LightSpot
 from .room import Prop, Room
 from .scene_spec import SceneSpec
@@ -98,6 +98,7 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
         richness = ("rich", "medium", "poor")[int(rng.integers(3))]
     walkers = _walkers(rng, config, camera, duration)
     room = _room(rng, style, richness, camera, walkers, duration)
+    _check_clear_ahead(camera, room, np.arange(frames + 1) / fps)
     lighting = _lighting(rng, style, room)
     noise = float(rng.uniform(1.0, 5.0))
     jpeg = int(rng.integers(55, 92)) if rng.random() < 0.25 else None
@@ -106,6 +107,32 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
                      jpeg_quality=jpeg, motion_blur=round(blur, 2), lens_blur=_r(rng, 0.3, 1.0),
                      width=width, height=height, fps=fps,
                      frames=frames, seed=int(rng.integers(2**31)))
+
+
+#: A driving robot keeps at least this much free floor ahead of it, metres.
+_CLEAR_AHEAD = 2.0
+
+
+def _check_clear_ahead(camera: Camera, room: Room, times: np.ndarray) -> None:
+    """A robot that drives does not drive up to a wall or a prop: raise ValueError when it would."""
+    if camera.speed == 0:
+        return
+    position = camera_positions(camera, times)[:, [0, 2]]
+    heading = np.radians(camera.yaw) + np.radians(camera.yaw_rate) * times
+    direction = np.stack([np.sin(heading), np.cos(heading)], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo, hi = np.array([-room.left, -room.behind]), np.array([room.right, room.ahead])
+        exit_t = np.where(direction > 0, (hi - position) / direction, (lo - position) / direction)
+        free = np.nanmin(np.where(direction != 0, exit_t, np.inf), axis=1)
+        for prop in room.props:
+            plo, phi = prop.low[[0, 2]], prop.high[[0, 2]]
+            t1, t2 = (plo - position) / direction, (phi - position) / direction
+            enter = np.nanmax(np.minimum(t1, t2), axis=1)
+            leave = np.nanmin(np.maximum(t1, t2), axis=1)
+            hit = (enter < leave) & (enter > 0)
+            free = np.where(hit, np.minimum(free, enter), free)
+    if (free < _CLEAR_AHEAD).any():
+        raise ValueError(f"the camera drives within {free.min():.2f} m of what is ahead of it")
 
 
 def _r(rng, lo, hi, digits=2) -> float:
