@@ -17,10 +17,10 @@ import math
 
 import numpy as np
 
-from .camera import Camera, camera_positions
+from .camera import Camera, CameraPath, camera_positions, focal_length, project, rotation
 from .lighting import Lighting, LightSpot
 from .room import Prop, Room
-from .scene_spec import SceneSpec
+from .scene_spec import SceneSpec, walker_path
 from .textures import Texture
 from .walkers import CLOTHING, Walker
 
@@ -103,10 +103,40 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
     noise = float(rng.uniform(1.0, 5.0))
     jpeg = int(rng.integers(55, 92)) if rng.random() < 0.25 else None
     blur = float(rng.uniform(0.3, 0.7)) if (rng.random() < 0.2 and not small) else 0.0
-    return SceneSpec(camera=camera, room=room, walkers=walkers, lighting=lighting, noise=round(noise, 2),
+    spec = SceneSpec(camera=camera, room=room, walkers=walkers, lighting=lighting, noise=round(noise, 2),
                      jpeg_quality=jpeg, motion_blur=round(blur, 2), lens_blur=_r(rng, 0.3, 1.0),
                      width=width, height=height, fps=fps,
                      frames=frames, seed=int(rng.integers(2**31)))
+    _check_in_view(spec)
+    return spec
+
+
+#: Every visible walker of a suite's sequence is in view for at least this share of its frames.
+_IN_VIEW = 0.5
+
+
+def _check_in_view(spec: SceneSpec) -> None:
+    """Raise ValueError when a walker would spend most of the sequence out of the picture."""
+    if not any(w.visible for w in spec.walkers):
+        return
+    focal = focal_length(spec.width, spec.camera.hfov)
+    paths = [walker_path(spec, k) for k in range(len(spec.walkers))]
+    followed = [p for p, w in zip(paths, spec.walkers) if w.path == "followed"]
+    camera = CameraPath(spec.camera, frames=spec.frames, fps=spec.fps, focal=focal, width=spec.width,
+                        seed=[0], target=followed[0].positions if followed else None)
+    times = np.arange(spec.frames) / spec.fps
+    origins, angles = camera.positions(times), camera.angles(times)
+    for k, (path, walker) in enumerate(zip(paths, spec.walkers)):
+        if not walker.visible:
+            continue
+        feet = path.positions(times)
+        seen = 0
+        for origin, (yaw, pitch, roll), foot in zip(origins, angles, feet):
+            chest = np.array([[foot[0], 0.6 * walker.height, foot[1]]])
+            x, y, depth = project(chest, origin, rotation(yaw, pitch, roll), focal, spec.width, spec.height)
+            seen += bool(depth[0] > 0 and 0 <= x[0] < spec.width and 0 <= y[0] < spec.height)
+        if seen < _IN_VIEW * spec.frames:
+            raise ValueError(f"walkers[{k}] is in view in only {seen} of {spec.frames} frames")
 
 
 #: A driving robot keeps at least this much free floor ahead of it, metres.
