@@ -332,7 +332,8 @@ def test_written_sequence_reads_back(tmp_path, image_format):
     info = configparser.ConfigParser()
     info.read(folder / "seqinfo.ini")
     section = info["Sequence"]
-    assert (section["name"], section["imDir"], section["frameRate"], section["seqLength"]) == ("written", "img1", "30", "5")
+    assert (section["name"], section["imDir"]) == ("written", "img1")
+    assert (section["frameRate"], section["seqLength"]) == ("30", "5")
     assert (section["imWidth"], section["imHeight"], section["imExt"]) == ("320", "240", f".{image_format}")
     images = sorted((folder / "img1").iterdir())
     assert [p.name for p in images] == [f"{i:06d}.{image_format}" for i in range(1, 6)]

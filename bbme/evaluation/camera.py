@@ -17,7 +17,8 @@ import numpy as np
 
 from .scene_checks import check_choice, check_number
 
-__all__ = ["CAMERA_MOTIONS", "Camera", "CameraPath", "camera_positions", "focal_length", "pixel_rays", "rotation", "project"]
+__all__ = ["CAMERA_MOTIONS", "Camera", "CameraPath", "camera_positions", "focal_length", "pixel_rays", "rotation",
+           "project"]
 
 #: Camera motion -> what it is; the name groups results.
 CAMERA_MOTIONS = {
@@ -200,7 +201,7 @@ class CameraPath:
             return yaw0 + math.radians(cam.yaw_rate) * times
         if target is None:
             raise ValueError("camera motion 'follow' needs a walker to follow")
-        position = self._positions(times)
+        position = camera_positions(cam, times)
         walker = np.asarray(target(times), np.float64)
         wanted = np.unwrap(np.arctan2(walker[:, 0] - position[:, 0], walker[:, 1] - position[:, 2]))
         if cam.follow_lag <= 0:
@@ -211,9 +212,6 @@ class CameraPath:
         for k in range(1, len(wanted)):
             yaw[k] = yaw[k - 1] + alpha * (wanted[k] - yaw[k - 1])
         return yaw
-
-    def _positions(self, times: np.ndarray) -> np.ndarray:
-        return camera_positions(self.camera, times)
 
     def positions(self, times) -> np.ndarray:
         """(N, 3) camera centres at ``times`` (seconds)."""

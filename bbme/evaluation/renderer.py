@@ -18,8 +18,8 @@ from .camera import CameraPath, focal_length, pixel_rays, project
 from .lighting import LIGHT_MAP_METRES, flicker_gain, lamp_positions, light_map
 from .room import SURFACES, room_surfaces, trace
 from .sampling import Atlas, mip_levels, remap_points
-from .textures import TILE_METRES, build_texture
 from .scene_spec import walker_path
+from .textures import TILE_METRES, build_texture
 from .walkers import FIGURE_HALF_WIDTH, FIGURE_TOP, Figure
 
 __all__ = ["RenderedFrame", "World"]
@@ -92,13 +92,12 @@ class World:
             self.figures.append(Figure(walker, reference=reference, seed=[spec.seed, STREAM_WALKER, k, 1]))
         followed = [k for k, w in enumerate(spec.walkers) if w.path == "followed"]
         target = self.paths[followed[0]].positions if followed else None
-        self.followed = followed[0] if followed else None
         self.camera = CameraPath(cam, frames=spec.frames, fps=spec.fps, focal=self.focal, width=spec.width,
                                  seed=[spec.seed, STREAM_CAMERA], target=target)
         frame_times = np.arange(spec.frames) / spec.fps
         self.gains = flicker_gain(spec.lighting, frame_times, np.random.default_rng([spec.seed, STREAM_FLICKER]))
-        radius2 = (self.rays[0] ** 2 + self.rays[1] ** 2) / (self.rays[0] ** 2).max()
-        self.vignette = (1.0 - cam.vignetting * radius2 / 2.0).astype(np.float32)
+        radius2 = self.rays[0] ** 2 + self.rays[1] ** 2
+        self.vignette = (1.0 - cam.vignetting * radius2 / radius2.max()).astype(np.float32)
 
     def _tables(self) -> None:
         """Per-surface look-up tables, so a frame's surfaces are shaded in one pass."""
@@ -210,7 +209,9 @@ class World:
             nx, nz = np.float32(to_camera[0]), np.float32(to_camera[1])
             denominator = dx * nx + dz * nz
             with np.errstate(divide="ignore", invalid="ignore"):
-                tw = np.float32((foot[0] - origin[0]) * to_camera[0] + (foot[1] - origin[2]) * to_camera[1]) / denominator
+                # The billboard: the vertical plane through the feet, facing the camera.
+                offset = (foot[0] - origin[0]) * to_camera[0] + (foot[1] - origin[2]) * to_camera[1]
+                tw = np.float32(offset) / denominator
             ahead = np.isfinite(tw) & (tw > 0) & (tw < t_flat[idx])
             if not ahead.any():
                 continue
@@ -316,16 +317,17 @@ class World:
 
     # -- frames ----------------------------------------------------------------------------------------
 
-    def radiance(self, time: float, *, with_image: bool = True):
+    def radiance(self, time: float):
         """Linear radiance (H*W, 3), object ids (H*W,) and ray parameter t (H*W,) at ``time`` seconds."""
         origin, rot = self.camera.pose(time)
         rays, t, surface = self.trace(origin, rot, None)
-        radiance = self.shade(time, origin, rays, t, surface) if with_image else None
+        radiance = self.shade(time, origin, rays, t, surface)
         ids = np.zeros(t.shape[0], np.int16)
         self.walker_pass(time, origin, rot, None, t, ids, radiance)
         return radiance, ids, t
 
     def render(self, index: int) -> RenderedFrame:
+        """Frame ``index``: the image through the sensor, with the object ids and depth of its centre instant."""
         spec = self.spec
         centre = self.time(index)
         radiance, ids, t = self.radiance(centre)
@@ -347,7 +349,7 @@ class World:
             image += rng.standard_normal(image.shape, np.float32) * np.float32(spec.noise)
         frame = np.clip(image + 0.5, 0, 255).astype(np.uint8)
         if spec.jpeg_quality is not None:
-            ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(spec.jpeg_quality)])
+            _, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(spec.jpeg_quality)])
             frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
         depth = (t * np.float32(self.focal)).reshape(self.height, self.width)
         return RenderedFrame(frame, ids.reshape(self.height, self.width), depth)

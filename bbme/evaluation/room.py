@@ -184,9 +184,11 @@ def room_surfaces(room: Room) -> list[Surface]:
     ]
     for i, prop in enumerate(room.props):
         surfaces += [
-            Surface(f"prop{i}-left", 0, -1.0, 2, prop.texture, i), Surface(f"prop{i}-right", 0, +1.0, 2, prop.texture, i),
+            Surface(f"prop{i}-left", 0, -1.0, 2, prop.texture, i),
+            Surface(f"prop{i}-right", 0, +1.0, 2, prop.texture, i),
             Surface(f"prop{i}-top", 1, +1.0, 0, prop.texture, i),
-            Surface(f"prop{i}-front", 2, -1.0, 0, prop.texture, i), Surface(f"prop{i}-back", 2, +1.0, 0, prop.texture, i),
+            Surface(f"prop{i}-front", 2, -1.0, 0, prop.texture, i),
+            Surface(f"prop{i}-back", 2, +1.0, 0, prop.texture, i),
         ]
     return surfaces
 

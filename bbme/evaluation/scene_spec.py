@@ -125,7 +125,8 @@ class SceneSpec:
         bad = ~room.contains(camera_xyz[:, 0], camera_xyz[:, 2], margin=_CAMERA_WALL_MARGIN)
         if bad.any():
             k = int(np.argmax(bad))
-            raise ValueError(f"camera leaves the room at frame {k} (x {camera_xyz[k, 0]:.2f}, z {camera_xyz[k, 2]:.2f}); "
+            raise ValueError(f"camera leaves the room at frame {k} "
+                             f"(x {camera_xyz[k, 0]:.2f}, z {camera_xyz[k, 2]:.2f}); "
                              f"keep {_CAMERA_WALL_MARGIN} m from the walls (room left {room.left}, right {room.right}, "
                              f"ahead {room.ahead}, behind {room.behind})")
         self._check_props("camera", camera_xyz[:, [0, 2]], _CAMERA_WALL_MARGIN)
@@ -137,7 +138,8 @@ class SceneSpec:
             if (gap < _WALKER_CAMERA_GAP).any():
                 i = int(np.argmax(gap < _WALKER_CAMERA_GAP))
                 raise ValueError(f"walkers[{k}] ({walker.path}) comes within {_WALKER_CAMERA_GAP} m of the camera "
-                                 f"at frame {i} ({gap[i]:.2f} m): shorten the sequence, start it farther or move it aside")
+                                 f"at frame {i} ({gap[i]:.2f} m): shorten the sequence, start it farther "
+                                 f"or move it aside")
             self._check_props(f"walkers[{k}]", feet, _PROP_MARGIN)
 
     def _check_props(self, who: str, floor_xz: np.ndarray, margin: float) -> None:

@@ -27,7 +27,8 @@ from .walkers import CLOTHING, Walker
 __all__ = ["SUITES", "suite_specs", "STYLES", "WALKER_CONFIGS", "FOLLOW_CONFIGS"]
 
 SUITES = {
-    "standard": "every camera motion, walker-free and with every walker path, across room styles (56 sequences of 90 frames)",
+    "standard": ("every camera motion, walker-free and with every walker path, across room styles "
+                 "(56 sequences of 90 frames)"),
     "small": "six short 320x240 sequences covering the camera motions and walker paths, for tests (24 frames)",
 }
 

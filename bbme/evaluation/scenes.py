@@ -27,8 +27,8 @@ from .camera import CAMERA_MOTIONS, Camera, camera_positions
 from .lighting import Lighting, LightSpot
 from .renderer import RenderedFrame, World
 from .room import SURFACES, Prop, Room
-from .scene_files import contact_sheet, write_sequence
 from .scene_checks import check_choice
+from .scene_files import contact_sheet, write_sequence
 from .scene_spec import SceneSpec, spec_from_dict, spec_to_dict, walker_path
 from .scene_suites import SUITES, suite_specs
 from .sequence import Sequence, TruthBox
@@ -39,7 +39,7 @@ __all__ = [
     "SceneSpec", "Camera", "Room", "Prop", "Texture", "Walker", "Lighting", "LightSpot",
     "CAMERA_MOTIONS", "WALKER_PATHS", "TEXTURE_KINDS", "CLOTHING", "SURFACES",
     "MIN_BOX_SIZE", "LABEL_RATE", "RenderedFrame",
-    "render", "iter_frames", "motion_labels", "boxes_from_ids", "truth", "make_sequence",
+    "render", "iter_frames", "motion_labels", "boxes_from_ids", "truth", "make_sequence", "default_name",
     "spec_to_dict", "spec_from_dict", "suite", "SUITES", "write_sequence", "contact_sheet",
 ]
 

@@ -110,6 +110,14 @@ class _Grid:
         self.u = ((np.arange(n, dtype=np.float32) + 0.5) / tpm)[None, :]
         self.h = ((n - np.arange(n, dtype=np.float32) - 0.5) / tpm)[:, None]
 
+    def texels(self, metres: float) -> int:
+        """The number of texels in a length."""
+        return int(round(metres * self.tpm))
+
+    def row(self, height: float) -> int:
+        """The image row of a height above the floor."""
+        return self.n - self.texels(height)
+
     def fit(self, period: float) -> float:
         """The period nearest ``period`` that divides the tile, at least two texels."""
         count = max(1, int(round(TILE_METRES / period)))
@@ -249,8 +257,7 @@ def _shelving(t: Texture, rng, g: _Grid) -> np.ndarray:
     n, tpm = g.n, g.tpm
     image = np.empty((n, n, 3), np.float32)
     image[:] = _colour(t.colour) * 0.35 + 10  # the shadowed back of the shelves
-    px = lambda metres: int(round(metres * tpm))  # noqa: E731 - texel count of a length
-    row = lambda height: n - px(height)  # noqa: E731 - image row of a height above the floor
+    px, row = g.texels, g.row
     levels = np.arange(0.1, 2.3, rng.uniform(0.33, 0.45))
     spread = 40 + 100 * t.contrast
     for bottom, top in zip(levels[:-1], levels[1:]):
@@ -269,17 +276,17 @@ def _shelving(t: Texture, rng, g: _Grid) -> np.ndarray:
     upright = g.fit(t.scale)
     posts = np.abs(np.mod(g.u + upright / 2, upright) - upright / 2)
     post = (1.0 - _smooth_step(posts - 0.025, 1.0 / tpm))[0]
-    image = image * (1 - post[None, :, None]) + (np.asarray(t.colour, np.float32) * 0.8)[None, None, :] * post[None, :, None]
+    frame_colour = (np.asarray(t.colour, np.float32) * 0.8)[None, None, :]
+    image = image * (1 - post[None, :, None]) + frame_colour * post[None, :, None]
     above = g.h[:, 0] > levels[-1]
     image[above] = _flat(Texture("flat", t.colour, 0.3, 1.0), rng, g)[above]
     return image + 3.0 * _noise(rng, g, largest=0.05)[..., None]
 
 
 def _posters(t: Texture, rng, g: _Grid) -> np.ndarray:
-    n, tpm = g.n, g.tpm
+    n = g.n
     image = _flat(Texture("flat", t.colour, 0.3, 1.0), rng, g)
-    px = lambda metres: int(round(metres * tpm))  # noqa: E731
-    row = lambda height: n - px(height)  # noqa: E731
+    px, row = g.texels, g.row
     taken: list[tuple[float, float]] = []
     base = np.asarray(t.colour, np.float32)
     # A door now and then: a tall dark panel with a frame, standing on the floor.

@@ -12,6 +12,7 @@ against the room that can be made low.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import cv2
@@ -97,8 +98,11 @@ class Walker:
         if self.lateral is not None:
             object.__setattr__(self, "lateral", check_number("walker lateral", self.lateral, minimum=-30.0,
                                                              maximum=30.0))
-        if self.direction not in (1, -1) or isinstance(self.direction, bool):
-            raise ValueError(f"walker direction must be +1 (to the right) or -1 (to the left), got {self.direction!r}")
+        if isinstance(self.direction, bool) or not isinstance(self.direction, numbers.Integral) \
+                or self.direction not in (1, -1):
+            raise ValueError(f"walker direction must be the integer +1 (to the right) or -1 (to the left), "
+                             f"got {self.direction!r}")
+        object.__setattr__(self, "direction", int(self.direction))
         object.__setattr__(self, "speed", check_number("walker speed", self.speed, minimum=0.2, maximum=3.0))
         object.__setattr__(self, "angle", check_number("walker angle", self.angle, minimum=-60.0, maximum=60.0))
         object.__setattr__(self, "height", check_number("walker height", self.height, minimum=0.8, maximum=2.2))
@@ -189,7 +193,8 @@ def _garment_texture(kind: str, colour: np.ndarray, amplitude: float, rng, tpm: 
         pattern = np.tanh(3 * np.sin(2 * np.pi * count * vv / 0.5))
     elif kind == "check":
         count = int(rng.integers(3, 7))
-        pattern = 0.5 * (np.tanh(3 * np.sin(2 * np.pi * count * uu / 0.5)) + np.tanh(3 * np.sin(2 * np.pi * count * vv / 0.5)))
+        pattern = 0.5 * (np.tanh(3 * np.sin(2 * np.pi * count * uu / 0.5))
+                         + np.tanh(3 * np.sin(2 * np.pi * count * vv / 0.5)))
     elif kind == "print":
         blobs = ndimage.gaussian_filter(rng.standard_normal((n, n)).astype(np.float32), n / 24, mode="wrap")
         pattern = np.tanh(2.5 * blobs / (blobs.std() + 1e-6))
