@@ -48,6 +48,30 @@ def test_small_suite_covers_every_camera_motion_and_renders_in_seconds(small_sui
     assert seconds < 90, f"the small suite took {seconds:.1f} s"
 
 
+@pytest.mark.parametrize("seed, frames", [(0, None), (1, 30), (2, 300)])
+def test_standard_suite_covers_the_matrix(seed, frames):
+    sequences = S.suite("standard", seed=seed, frames=frames)
+    assert len(sequences) == 56 and len({s.name for s in sequences}) == 56
+    specs = [S.spec_from_dict(s.info["spec"]) for s in sequences]
+    for motion in S.CAMERA_MOTIONS:
+        mine = [(seq, sp) for seq, sp in zip(sequences, specs) if seq.camera == motion]
+        empty = [sp for seq, sp in mine if not any(w.visible for w in sp.walkers)]
+        assert len(empty) == 2, motion
+        kinds = {sp.room.left_wall.kind for sp in empty}
+        assert "flat" in kinds, motion  # one walker-free sequence with poor texture
+        paths = {w.path for _, sp in mine for w in sp.walkers if w.visible}
+        assert paths == ({"followed", "approaching"} if motion == "follow"
+                         else {"approaching", "crossing", "receding"}), motion
+    directions = {w.direction for sp in specs for w in sp.walkers if w.path == "crossing"}
+    assert directions == {1, -1}
+    assert {sp.fps for sp in specs} == {15.0, 25.0, 30.0}
+    assert any(sp.lighting.flicker > 0 for sp in specs) and any(sp.lighting.spots for sp in specs)
+    assert any(sp.lighting.gloss > 0 for sp in specs) and any(sp.room.props for sp in specs)
+    assert min(w.contrast for sp in specs for w in sp.walkers) < 0.2
+    stripes = [t for sp in specs for t in sp.room.textures() if t.kind == "stripes"]
+    assert stripes and min(t.scale for t in stripes) < 0.1
+
+
 def test_small_suite_labels_and_walker_free_sequences(small_suite):
     rendered, _ = small_suite
     seen = set()

@@ -91,7 +91,7 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
     # Most robot cameras run at 30 fps; some at 25 or 15.
     fps = 30.0 if small else float(rng.choice([30.0, 30.0, 30.0, 25.0, 15.0]))
     duration = frames / fps
-    camera = _camera(rng, motion)
+    camera = _camera(rng, motion, duration)
     style = STYLES[(place + (place // len(STYLES))) % len(STYLES)]
     if config.startswith("empty"):
         richness = "rich" if config == "empty-rich" else "poor"
@@ -112,12 +112,14 @@ def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) 
     return spec
 
 
-#: Every visible walker of a suite's sequence is in view for at least this share of its frames.
+#: Every visible walker of a suite's sequence is in view for at least this share of its frames,
+#: or this many seconds when that is less (people cross the view quickly).
 _IN_VIEW = 0.5
+_IN_VIEW_SECONDS = 1.5
 
 
 def _check_in_view(spec: SceneSpec) -> None:
-    """Raise ValueError when a walker would spend most of the sequence out of the picture."""
+    """Raise ValueError when a walker would spend most of the sequence out of the picture or beyond a wall."""
     if not any(w.visible for w in spec.walkers):
         return
     focal = focal_length(spec.width, spec.camera.hfov)
@@ -135,8 +137,9 @@ def _check_in_view(spec: SceneSpec) -> None:
         for origin, (yaw, pitch, roll), foot in zip(origins, angles, feet):
             chest = np.array([[foot[0], 0.6 * walker.height, foot[1]]])
             x, y, depth = project(chest, origin, rotation(yaw, pitch, roll), focal, spec.width, spec.height)
-            seen += bool(depth[0] > 0 and 0 <= x[0] < spec.width and 0 <= y[0] < spec.height)
-        if seen < _IN_VIEW * spec.frames:
+            inside = bool(spec.room.contains(foot[0], foot[1], margin=0.0))  # not hidden beyond a wall
+            seen += bool(inside and depth[0] > 0 and 0 <= x[0] < spec.width and 0 <= y[0] < spec.height)
+        if seen < min(_IN_VIEW * spec.frames, _IN_VIEW_SECONDS * spec.fps):
             raise ValueError(f"walkers[{k}] is in view in only {seen} of {spec.frames} frames")
 
 
@@ -174,7 +177,7 @@ def _sign(rng) -> int:
     return 1 if rng.random() < 0.5 else -1
 
 
-def _camera(rng, motion) -> Camera:
+def _camera(rng, motion, duration: float) -> Camera:
     common = dict(hfov=_r(rng, 50, 80, 1), height=_r(rng, 0.6, 1.2), pitch=_r(rng, -6, 2, 1),
                   vignetting=_r(rng, 0.05, 0.35))
     if motion == "static":
@@ -184,7 +187,9 @@ def _camera(rng, motion) -> Camera:
     if motion == "forward":
         return Camera("forward", speed=_r(rng, 0.3, 1.0), shake=_r(rng, 0, 0.4), **common)
     if motion == "forward_yaw":
-        return Camera("forward_yaw", speed=_r(rng, 0.3, 0.8), yaw_rate=_sign(rng) * _r(rng, 5, 15, 1), **common)
+        # At most a 75 degree turn over the sequence: a robot rounding a corner, not circling.
+        rate = min(_r(rng, 5, 15, 1), round(75.0 / duration, 1))
+        return Camera("forward_yaw", speed=_r(rng, 0.3, 0.8), yaw_rate=_sign(rng) * rate, **common)
     if motion == "shake":
         speed = 0.0 if rng.random() < 0.5 else _r(rng, 0.3, 0.7)
         return Camera("shake", speed=speed, shake=_r(rng, 0.6, 2.0), **common)
@@ -222,7 +227,8 @@ def _walkers(rng, config, camera: Camera, duration: float) -> tuple:
 
     def followed(direction, **looks):
         return Walker("followed", distance=_r(rng, 2.5, 5.0), lateral=round(-direction * _r(rng, 0.0, 1.0), 2),
-                      direction=direction, speed=_r(rng, 0.7, 1.6), angle=_r(rng, -15, 15, 1), **looks)
+                      direction=direction, speed=min(_r(rng, 0.7, 1.6), round(max(0.3, 8.0 / duration), 2)),
+                      angle=_r(rng, -15, 15, 1), **looks)
 
     if config.startswith("empty"):
         # A follow camera without anyone to see still follows someone: a path nobody walks visibly.
@@ -296,6 +302,8 @@ def _room(rng, style, richness, camera: Camera, walkers, duration) -> Room:
         reach = max((w.distance * abs(math.tan(math.radians(w.angle))) + abs(w.lateral or 0) + w.speed * duration
                      for w in walkers if w.path == "followed"), default=2.0)
         left, right = max(left, reach + 0.8), max(right, reach + 0.8)
+    if camera.motion == "forward_yaw":
+        left, right = _room_for_arc(camera, duration, left, right)
     travel = camera.speed * duration
     farthest = max([w.distance + (w.speed * duration if w.path == "receding" else 0.0) for w in walkers] + [0.0])
     ahead = max(_r(rng, 8.0, 25.0), travel + 3.0, farthest + 1.5)
@@ -309,6 +317,15 @@ def _room(rng, style, richness, camera: Camera, walkers, duration) -> Room:
                 back_wall=_wall_texture(rng, style, richness), front_wall=_wall_texture(rng, style, richness))
     room["props"] = _props(rng, style, richness, room)
     return Room(**room)
+
+
+def _room_for_arc(camera: Camera, duration: float, left: float, right: float) -> tuple[float, float]:
+    """Side walls far enough for a robot driving an arc to keep free floor ahead of it to the end."""
+    times = np.linspace(0.0, duration, 50)
+    position = camera_positions(camera, times)
+    heading = np.radians(camera.yaw) + np.radians(camera.yaw_rate) * times
+    reach = position[:, 0] + (_CLEAR_AHEAD + 0.5) * np.sin(heading)
+    return (round(max(left, -reach.min() + 0.5), 2), round(max(right, reach.max() + 0.5), 2))
 
 
 def _props(rng, style, richness, room) -> tuple:
