@@ -45,6 +45,9 @@ _MOTIONS = ("static", "pan", "forward", "forward_yaw", "shake", "follow")
 
 _ATTEMPTS = 60
 
+#: No walker starts farther than this, metres.
+_FARTHEST_START = 12.0
+
 
 def suite_specs(name: str, *, seed: int, width: int | None, height: int | None, frames: int | None
                 ) -> list[tuple[str, SceneSpec]]:
@@ -211,7 +214,9 @@ def _walkers(rng, config, camera: Camera, duration: float) -> tuple:
     def approaching(end_lo, end_hi, speed_lo, speed_hi, **looks):
         speed = _r(rng, speed_lo, speed_hi)
         end = _r(rng, end_lo, end_hi)
-        return Walker("approaching", distance=round(end + (speed + closing) * duration, 2),
+        # Starting where it will end up near the camera, but no farther than 12 m (long sequences end nearer).
+        start = min(end + (speed + closing) * duration, _FARTHEST_START)
+        return Walker("approaching", distance=round(start, 2),
                       lateral=_r(rng, -0.7, 0.7), angle=_r(rng, -12, 12, 1), speed=speed, **looks)
 
     def crossing(direction, near):
