@@ -92,18 +92,11 @@ def test_same_spec_same_frames_and_boxes(small_suite):
     rendered, _ = small_suite
     seq, frames, boxes = rendered[0]
     again = S.suite("small")[0]
-    S._world.cache_clear()  # a fresh world: textures, clothes and noise are built again from the seed
-    assert all(np.array_equal(a, b) for a, b in zip(frames, again.frames()))
+    assert again.info == seq.info
+    # A fresh world: textures, clothes, gait phases and noise are built again from the seed.
+    world = World(S.spec_from_dict(again.info["spec"]))
+    assert all(np.array_equal(world.render(i).image, frames[i]) for i in range(again.frame_count))
     assert {i: again.boxes(i) for i in range(again.frame_count)} == boxes
-
-
-def test_different_seeds_differ():
-    a, b = S.suite("small", seed=1, frames=3)[0], S.suite("small", seed=2, frames=3)[0]
-    assert a.info["spec"] != b.info["spec"]
-    assert not np.array_equal(next(a.frames()), next(b.frames()))
-    one = spec(walkers=(S.Walker("crossing", distance=3.0),), seed=5)
-    two = spec(walkers=(S.Walker("crossing", distance=3.0),), seed=6)
-    assert not np.array_equal(S.render(one, 0).image, S.render(two, 0).image)
 
 
 def test_boxes_are_the_bounding_boxes_of_the_rendered_object_ids(small_suite):
@@ -119,6 +112,15 @@ def test_boxes_are_the_bounding_boxes_of_the_rendered_object_ids(small_suite):
                 # Tight: the object touches all four sides of its box, and has no pixel outside it.
                 assert inside[0].any() and inside[-1].any() and inside[:, 0].any() and inside[:, -1].any()
                 assert (ids == box.track_id).sum() == inside.sum()
+
+
+def test_different_seeds_differ():
+    a, b = S.suite("small", seed=1, frames=3)[0], S.suite("small", seed=2, frames=3)[0]
+    assert a.info["spec"] != b.info["spec"]
+    assert not np.array_equal(next(a.frames()), next(b.frames()))
+    one = spec(walkers=(S.Walker("crossing", distance=3.0),), seed=5)
+    two = spec(walkers=(S.Walker("crossing", distance=3.0),), seed=6)
+    assert not np.array_equal(S.render(one, 0).image, S.render(two, 0).image)
 
 
 def test_object_ids_cover_what_the_walkers_change_in_the_image():
