@@ -2,8 +2,9 @@
 
 ``standard`` crosses every camera motion with walker-free sequences (one with
 rich and one with poor textures) and with walkers that approach (near and
-far), cross both ways (near and far), recede, come in pairs, or hardly stand
-out (low contrast); the ``follow`` camera gets its own followed walkers. Each
+far), cross both ways (near and far), recede, come in pairs or threes, or
+hardly stand out (low contrast); the ``follow`` camera gets its own followed
+walkers. Each
 sequence draws its room style (corridor, office, warehouse, hall, bare room,
 patterned room), texture richness, camera build, walker size, speed and
 clothes, lighting and sensor from a generator seeded by the suite seed and
@@ -20,6 +21,7 @@ import numpy as np
 from .camera import Camera, CameraPath, camera_positions, focal_length, project, rotation
 from .lighting import Lighting, LightSpot
 from .room import Prop, Room
+from .scene_checks import check_choice
 from .scene_spec import SceneSpec, walker_path
 from .textures import Texture
 from .walkers import CLOTHING, Walker
@@ -56,6 +58,7 @@ def suite_specs(name: str, *, seed: int, width: int | None, height: int | None, 
     ``width``, ``height`` and ``frames`` left ``None`` take the suite's own
     (640x480 and 90 frames for ``standard``, 320x240 and 24 for ``small``).
     """
+    check_choice("suite name", name, SUITES)
     small = name == "small"
     width = (320 if small else 640) if width is None else width
     height = (240 if small else 480) if height is None else height
@@ -72,25 +75,23 @@ def suite_specs(name: str, *, seed: int, width: int | None, height: int | None, 
     out = []
     for place, (motion, config) in enumerate(plan):
         rng = np.random.default_rng([seed, place, _MOTIONS.index(motion)])
-        spec = _draw(rng, motion, config, place, seed=seed, width=width, height=height, frames=frames,
-                     small=small)
+        spec = _draw(rng, motion, config, place, width=width, height=height, frames=frames, small=small)
         out.append((f"{name}-s{seed}-{place:02d}-{motion}-{config}", spec))
     return out
 
 
-def _draw(rng, motion, config, place, *, seed, width, height, frames, small) -> SceneSpec:
+def _draw(rng, motion, config, place, *, width, height, frames, small) -> SceneSpec:
     """A valid spec for (motion, config): parameters drawn until nobody runs into anything."""
     last = None
     for _ in range(_ATTEMPTS):
         try:
-            return _attempt(rng, motion, config, place, seed=seed, width=width, height=height, frames=frames,
-                            small=small)
+            return _attempt(rng, motion, config, place, width=width, height=height, frames=frames, small=small)
         except ValueError as exc:
             last = exc
     raise RuntimeError(f"no valid scene for {motion}/{config} in {_ATTEMPTS} draws; last problem: {last}")
 
 
-def _attempt(rng, motion, config, place, *, seed, width, height, frames, small) -> SceneSpec:
+def _attempt(rng, motion, config, place, *, width, height, frames, small) -> SceneSpec:
     # Most robot cameras run at 30 fps; some at 25 or 15.
     fps = 30.0 if small else float(rng.choice([30.0, 30.0, 30.0, 25.0, 15.0]))
     duration = frames / fps
