@@ -193,8 +193,9 @@ def room_surfaces(room: Room) -> list[Surface]:
     return surfaces
 
 
-# Surface index offset of a prop face entered along axis a from the low (0) or high (1) side.
-_PROP_FACE = {(0, 0): 0, (0, 1): 1, (1, 1): 2, (1, 0): 2, (2, 0): 3, (2, 1): 4}
+# Surface index offset of a prop face entered along axis a from its low (0) or high (1) side, at 2 * a + side;
+# the bottom (never seen from above the floor) counts as the top.
+_PROP_FACE = np.array([0, 1, 2, 2, 3, 4], np.int16)
 
 
 def trace(room: Room, origin: np.ndarray, rays: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -263,6 +264,5 @@ def trace(room: Room, origin: np.ndarray, rays: tuple[np.ndarray, np.ndarray, np
                 continue
             rows = idx[hit]
             t[rows] = enter[hit]
-            faces = np.array([_PROP_FACE[(a, h)] for a in range(3) for h in (0, 1)], np.int16)
-            surface[rows] = 6 + 5 * i + faces[2 * entry_axis[hit] + entry_high[hit]]
+            surface[rows] = 6 + 5 * i + _PROP_FACE[2 * entry_axis[hit] + entry_high[hit]]
     return t, surface
