@@ -178,6 +178,17 @@ def test_approaching_walker_grows_and_is_labelled_approaching():
     assert boxes[-1].y1 - boxes[-1].y0 > 1.15 * (boxes[0].y1 - boxes[0].y0)
 
 
+def test_relative_motion_gives_distance_and_closing_speed():
+    scene = spec(frames=10, camera=S.Camera("forward", speed=0.5),
+                 walkers=(S.Walker("approaching", distance=6.0, lateral=0.0, speed=1.0),
+                          S.Walker("crossing", distance=4.0, lateral=0.0, speed=1.0, visible=False)))
+    motion = S.relative_motion(scene)
+    assert all(set(frame) == {1} for frame in motion)  # invisible walkers have no truth
+    distance, radial, lateral = motion[0][1]
+    assert distance == pytest.approx(6.0) and radial == pytest.approx(-1.5) and lateral == pytest.approx(0.0, abs=1e-9)
+    assert motion[9][1][0] == pytest.approx(6.0 - 1.5 * 9 / 30)
+
+
 def test_receding_walker_shrinks_and_is_labelled_receding():
     boxes = _track(spec(frames=20, walkers=(S.Walker("receding", distance=2.5, lateral=-0.2, speed=1.5),)))
     assert {b.label for b in boxes} == {"receding"}

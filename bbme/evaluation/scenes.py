@@ -39,7 +39,7 @@ __all__ = [
     "SceneSpec", "Camera", "Room", "Prop", "Texture", "Walker", "Lighting", "LightSpot",
     "CAMERA_MOTIONS", "WALKER_PATHS", "TEXTURE_KINDS", "CLOTHING", "SURFACES",
     "MIN_BOX_SIZE", "LABEL_RATE", "RenderedFrame",
-    "render", "iter_frames", "motion_labels", "boxes_from_ids", "truth", "make_sequence", "default_name",
+    "render", "iter_frames", "relative_motion", "motion_labels", "boxes_from_ids", "truth", "make_sequence", "default_name",
     "spec_to_dict", "spec_from_dict", "suite", "SUITES", "write_sequence", "contact_sheet",
 ]
 
@@ -84,18 +84,15 @@ def iter_frames(spec: SceneSpec) -> Iterator[np.ndarray]:
         yield world.render(index).image
 
 
-def motion_labels(spec: SceneSpec) -> list[dict[int, str]]:
-    """Per frame, each walker's label (walker index -> one of ``LABELS``) from its motion relative to the camera.
+def relative_motion(spec: SceneSpec) -> list[dict[int, tuple[float, float, float]]]:
+    """Per frame, each visible walker's motion relative to the camera: track id -> (distance, radial, lateral).
 
-    The relative velocity is the walker's minus the camera's (over one frame,
-    centred on the frame). Split into the rate at which the floor distance
-    changes (``radial``) and the speed across the line of sight
-    (``lateral``), the label is: ``followed`` for the walker a ``follow``
-    camera keeps centred; ``approaching`` when ``radial < -LABEL_RATE`` and
-    ``|radial| >= lateral``; ``receding`` when ``radial > LABEL_RATE`` and
-    ``radial >= lateral``; ``crossing`` when ``lateral >= LABEL_RATE`` and
-    ``lateral > |radial|``; ``""`` when the walker is nearly still relative to
-    the camera.
+    ``distance`` is the floor distance from the camera to the walker's feet
+    (metres); ``radial`` the rate at which it grows and ``lateral`` the speed
+    across the line of sight (metres per second), from the walker's velocity
+    minus the camera's over one frame interval centred on the frame. A walker
+    approaching at ``radial < 0`` reaches the camera in ``-distance / radial``
+    seconds. Track ids are those of the truth boxes (walker ``k`` is ``k + 1``).
     """
     _check_spec(spec)
     cam = spec.camera
@@ -103,19 +100,35 @@ def motion_labels(spec: SceneSpec) -> list[dict[int, str]]:
     times = np.arange(spec.frames) * dt
     camera_now = camera_positions(cam, times)[:, [0, 2]]
     camera_velocity = (camera_positions(cam, times + dt / 2) - camera_positions(cam, times - dt / 2))[:, [0, 2]] / dt
-    labels: list[dict[int, str]] = [{} for _ in range(spec.frames)]
+    out: list[dict[int, tuple[float, float, float]]] = [{} for _ in range(spec.frames)]
     for k, walker in enumerate(spec.walkers):
         if not walker.visible:
             continue
         path = walker_path(spec, k)
         offset = path.positions(times) - camera_now
-        sight = offset / np.maximum(np.linalg.norm(offset, axis=1, keepdims=True), 1e-9)
+        distance = np.linalg.norm(offset, axis=1)
+        sight = offset / np.maximum(distance, 1e-9)[:, None]
         relative = path.velocity[None, :] - camera_velocity
         radial = np.sum(relative * sight, axis=1)
         lateral = np.abs(relative[:, 0] * sight[:, 1] - relative[:, 1] * sight[:, 0])
         for i in range(spec.frames):
-            labels[i][k] = _label(walker.path == "followed", float(radial[i]), float(lateral[i]))
-    return labels
+            out[i][k + 1] = (float(distance[i]), float(radial[i]), float(lateral[i]))
+    return out
+
+
+def motion_labels(spec: SceneSpec) -> list[dict[int, str]]:
+    """Per frame, each visible walker's label (walker index -> one of ``LABELS``) from :func:`relative_motion`.
+
+    ``followed`` for the walker a ``follow`` camera keeps centred;
+    ``approaching`` when ``radial < -LABEL_RATE`` and ``|radial| >= lateral``;
+    ``receding`` when ``radial > LABEL_RATE`` and ``radial >= lateral``;
+    ``crossing`` when ``lateral >= LABEL_RATE`` and ``lateral > |radial|``;
+    ``""`` when the walker is nearly still relative to the camera.
+    """
+    _check_spec(spec)
+    followed = {k for k, w in enumerate(spec.walkers) if w.path == "followed"}
+    return [{track - 1: _label(track - 1 in followed, radial, lateral)
+             for track, (_, radial, lateral) in frame.items()} for frame in relative_motion(spec)]
 
 
 def _label(followed: bool, radial: float, lateral: float) -> str:
