@@ -18,6 +18,7 @@ COMMANDS = {
     "backends": ("bbme.commands.backends", "list what can run here and why the rest cannot"),
     "bench": ("bbme.commands.bench", "benchmark every backend and kernel variant"),
     "evaluate": ("bbme.commands.evaluate", "score detector configurations against ground truth"),
+    "scenes": ("bbme.commands.scenes", "write generated sequences with ground truth (MOTChallenge layout)"),
 }
 ALIASES = {"devices": "backends"}
 

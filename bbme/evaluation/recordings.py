@@ -4,8 +4,9 @@
 
 1. a **MOTChallenge folder**: ``gt/gt.txt``, frames in ``img1/`` (or the
    ``imDir`` of ``seqinfo.ini``) or else the one video file in the folder,
-   optional ``seqinfo.ini`` (``frameRate``, ``seqLength``) and labels in
-   ``gt/labels.txt`` or ``labels.txt``;
+   optional ``seqinfo.ini`` (``frameRate``, ``seqLength``), labels in
+   ``gt/labels.txt`` or ``labels.txt``, and ``sequence.json`` (kind, camera
+   and info, as :func:`write_mot` writes it);
 2. an **OTB folder**: ``groundtruth_rect.txt`` and frames in ``img/``;
 3. a **DAVIS sequence**: ``ROOT/JPEGImages/RES/SEQ`` with masks in
    ``ROOT/Annotations/RES/SEQ``;
@@ -21,6 +22,7 @@ Labels come from a labels file where there is one, else from the boxes
 from __future__ import annotations
 
 import configparser
+import json
 import math
 import os
 import warnings
@@ -37,6 +39,8 @@ from .sequence import Sequence
 __all__ = ["DEFAULT_FPS", "VIDEO_SUFFIXES", "load_sequence", "load_mot", "load_beside", "load_otb",
            "load_davis", "write_mot"]
 
+#: What :func:`write_mot` records of the sequence beside its MOTChallenge files.
+SEQUENCE_FILE = "sequence.json"
 #: Frame rate assumed, with a warning, where neither the caller nor the recording gives one.
 DEFAULT_FPS = 25.0
 #: File suffixes taken for the video of a MOTChallenge folder without image folder.
@@ -171,9 +175,25 @@ def load_mot(folder, *, name: str | None = None, fps: float | None = None, kind:
                                    f"but {frames} holds {count} frames")
         return read_mot_gt(gt, frame_count=count, frame_size=size, kept_classes=kept_classes)
 
+    written = _sequence_meta(folder)  # what write_mot recorded of the sequence, if it wrote this folder
     return _sequence(name or seqinfo.get("name") or folder.name, frames, truth, labels=labels, fps=fps,
-                     declared_fps=seqinfo.get("frameRate"), kind=kind, camera=camera,
-                     info={"format": "MOTChallenge", "truth_path": str(gt), **(info or {})})
+                     declared_fps=seqinfo.get("frameRate"), kind=written.get("kind", kind),
+                     camera=camera or written.get("camera", ""),
+                     info={**written.get("info", {}), "format": "MOTChallenge", "truth_path": str(gt), **(info or {})})
+
+
+def _sequence_meta(folder: Path) -> dict:
+    """``folder/sequence.json`` as written by :func:`write_mot`, or ``{}``."""
+    path = folder / SEQUENCE_FILE
+    if not path.is_file():
+        return {}
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise GroundTruthError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise GroundTruthError(f"{path}: expected a JSON object, got {type(meta).__name__}")
+    return meta
 
 
 def _beside(path: Path, suffix: str) -> Path:
@@ -310,13 +330,16 @@ def _label_lines(sequence: Sequence) -> list[str]:
     return lines
 
 
-def write_mot(sequence: Sequence, folder, *, image_suffix: str = ".png") -> Path:
-    """Write ``sequence`` as a MOTChallenge folder that :func:`load_mot` reads back to the same truth.
+def write_mot(sequence: Sequence, folder, *, image_suffix: str = ".png", jpeg_quality: int = 95) -> Path:
+    """Write ``sequence`` as a MOTChallenge folder that :func:`load_mot` reads back to the same sequence.
 
-    ``folder/img1/000001.png ...``, ``folder/gt/gt.txt`` (``bb_left = x0 + 1``,
-    conf 1, class 1, visibility 1), ``folder/gt/labels.txt`` when any box
-    has a label, and ``folder/seqinfo.ini``. ``folder`` must be absent or
-    empty, so nothing is ever overwritten.
+    ``folder/img1/000001.png ...`` (or ``.jpg`` at ``jpeg_quality``),
+    ``folder/gt/gt.txt`` (``bb_left = x0 + 1``, conf 1, class 1, visibility
+    1), ``folder/gt/labels.txt`` when any box has a label,
+    ``folder/seqinfo.ini``, and ``folder/sequence.json`` (the name, kind,
+    camera, frame rate, frame count and ``info``, which :func:`load_mot`
+    restores). ``folder`` must be absent or empty, so nothing is ever
+    overwritten.
 
     Returns
     -------
@@ -327,15 +350,18 @@ def write_mot(sequence: Sequence, folder, *, image_suffix: str = ".png") -> Path
         raise TypeError(f"sequence must be a Sequence, got {type(sequence).__name__}")
     if image_suffix not in (".png", ".jpg"):
         raise ValueError(f"image_suffix must be '.png' or '.jpg', got {image_suffix!r}")
+    if isinstance(jpeg_quality, bool) or not isinstance(jpeg_quality, int) or not 1 <= jpeg_quality <= 100:
+        raise ValueError(f"jpeg_quality must be an int in 1..100, got {jpeg_quality!r}")
     folder = Path(folder)
     if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
         raise ValueError(f"folder must be absent or an empty folder, got {folder} (not empty)")
     (folder / "img1").mkdir(parents=True, exist_ok=True)
     (folder / "gt").mkdir(exist_ok=True)
+    params = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if image_suffix == ".jpg" else []
     count, size = 0, (0, 0)
     for count, frame in enumerate(sequence.frames(), start=1):
         size = frame.shape[:2]
-        if not cv2.imwrite(os.fspath(folder / "img1" / f"{count:06d}{image_suffix}"), frame):
+        if not cv2.imwrite(os.fspath(folder / "img1" / f"{count:06d}{image_suffix}"), frame, params):
             raise OSError(f"cannot write {folder / 'img1' / f'{count:06d}{image_suffix}'}")
     if count != sequence.frame_count:
         raise ValueError(f"sequence {sequence.name!r} announces {sequence.frame_count} frames "
@@ -350,4 +376,7 @@ def write_mot(sequence: Sequence, folder, *, image_suffix: str = ".png") -> Path
         "[Sequence]\n"
         f"name={sequence.name}\nimDir=img1\nframeRate={sequence.fps:g}\nseqLength={count}\n"
         f"imWidth={size[1]}\nimHeight={size[0]}\nimExt={image_suffix}\n", encoding="utf-8")
+    meta = {"name": sequence.name, "kind": sequence.kind, "camera": sequence.camera, "fps": sequence.fps,
+            "frame_count": sequence.frame_count, "info": sequence.info}
+    (folder / SEQUENCE_FILE).write_text(json.dumps(meta, indent=1) + "\n", encoding="utf-8")
     return folder
