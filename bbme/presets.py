@@ -139,7 +139,7 @@ PRESETS: dict[str, Preset] = {
 
 
 #: What ``Detector()`` and the command line run when no preset is named.
-DEFAULT_PRESET = "paper"
+DEFAULT_PRESET = "default"
 
 
 def resolve_preset(preset) -> Preset:

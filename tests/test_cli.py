@@ -47,14 +47,19 @@ def one_error_line(stderr: str) -> str:
 
 
 def expected_records(frames, **detector_options) -> list[dict]:
-    """What ``bbme detect --json`` should say about ``frames``, computed in this process."""
+    """What ``bbme detect --json`` should say about ``frames``, computed in this process.
+
+    ``detector_options`` must name the frame rate the command gives the detector (``fps``): the
+    input's, or the demo's.
+    """
     det = bbme.Detector(maps=False, **detector_options)
     out = []
     for frame in frames:
         result = det.process(frame)
         if result is not None:
             out.append({"frame": result.frame_index, "threshold": result.threshold,
-                        "obstacles": [o.as_dict() for o in result.obstacles], **bbme.steer(result).as_dict()})
+                        "obstacles": [o.as_dict() for o in result.obstacles],
+                        "tracks": [t.as_dict() for t in result.tracks], **result.steering.as_dict()})
     return out
 
 
@@ -106,7 +111,7 @@ def test_demo_writes_video_panels_and_json(tmp_path):
     assert annotated[0].shape == (480, 640, 3)
     assert panel_frames[0].shape == panel_shape((480, 640, 3))
     records = read_jsonl(out_dir / "demo.jsonl")
-    check_records(records, expected_records(SyntheticClip(10), backend="numpy"))
+    check_records(records, expected_records(SyntheticClip(10), backend="numpy", fps=25.0))
 
 
 def test_demo_with_defaults_is_quick(tmp_path):
@@ -138,7 +143,7 @@ def test_detect_video_writes_every_output(tmp_path, clip_video):
     assert names == [f"frame_{i:06d}.png" for i in range(1, 16)]
     assert cv2.imread(str(panels / names[0])).shape == panel_shape((240, 320))
     # The command sees the decoded video, as this process does.
-    check_records(read_jsonl(js), expected_records(read_video(clip_video), backend="numpy"))
+    check_records(read_jsonl(js), expected_records(read_video(clip_video), backend="numpy", fps=20.0))
 
 
 @pytest.mark.parametrize("as_pattern", [False, True], ids=["folder", "printf-pattern"])
@@ -162,11 +167,11 @@ def test_max_frames_and_steering_options(tmp_path, clip_pngs, clip_frames):
     assert run.returncode == 0, run.stderr
     records = read_jsonl(js)
     assert [r["frame"] for r in records] == [1, 2, 3, 4]
-    det = bbme.Detector(backend="numpy")
+    det = bbme.Detector(backend="numpy", path_width=0.9, margin=0.05)
     det.process(clip_frames[0])
     result = det.process(clip_frames[1])
-    assert records[0]["decision"] == bbme.steer(result, path_width=0.9, margin=0.05).decision.value
-    assert records[0]["free"] == [list(i) for i in bbme.steer(result, path_width=0.9, margin=0.05).free]
+    assert records[0]["decision"] == result.steering.decision.value
+    assert records[0]["free"] == [list(i) for i in result.steering.free]
 
 
 @pytest.mark.parametrize("relative, max_frames, frames, size", [

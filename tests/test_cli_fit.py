@@ -34,13 +34,13 @@ def clip(tmp_path_factory):
 
 
 def expected(frames) -> list[dict]:
-    det = bbme.Detector(backend="numpy", maps=False)
+    det = bbme.Detector(backend="numpy", maps=False, fps=20.0)  # the clip's frame rate, which detect passes on
     out = []
     for frame in frames:
         result = det.process(frame)
         if result is not None:
             out.append({"frame": result.frame_index, "obstacles": [o.as_dict() for o in result.obstacles],
-                        **bbme.steer(result).as_dict()})
+                        **result.steering.as_dict()})
     return out
 
 

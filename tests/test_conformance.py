@@ -45,10 +45,22 @@ def assert_same_result(ref: bbme.Result, dev: bbme.Result, maps: bool = True):
         for name in MAP_FIELDS:
             assert getattr(dev, name) is None, f"{name} came back although maps=False"
     assert dev.obstacles == ref.obstacles
+    # The host stages are shared code: from equal maps, equal findings (exactly, floats included).
+    assert dev.detections == ref.detections and dev.tracks == ref.tracks and dev.steering == ref.steering
+    if ref.valid is not None and maps:
+        assert_same_array("valid", ref.valid, dev.valid)
+        for name in ("second", "texture"):
+            assert_same_array(name, getattr(ref, name), getattr(dev, name))
 
 
-def run_stream(frames, backend, variant=None, **params):
-    detector = bbme.Detector(backend=backend, variant=variant, **params)
+@pytest.fixture(params=["paper", "default"])
+def preset(request):
+    """The tests that take it run once per preset: the paper's rule, and the default's stages."""
+    return request.param
+
+
+def run_stream(frames, backend, variant=None, preset="paper", **params):
+    detector = bbme.Detector(backend=backend, variant=variant, preset=preset, **params)
     results = [detector.process(f) for f in frames]
     assert results[0] is None
     return results[1:]
@@ -110,12 +122,12 @@ EDGE_CASES = {
 
 
 @pytest.mark.parametrize("case", list(EDGE_CASES), ids=list(EDGE_CASES))
-def test_random_frames(engine, case):
+def test_random_frames(engine, case, preset):
     params = dict(EDGE_CASES[case])
     shape = params.pop("shape")
     # A seed from the case's name that every process agrees on (hash() of a str differs per process).
     frames = random_frames(np.random.default_rng(zlib.crc32(case.encode())), 3, shape)
-    check_stream(engine, frames, **params)
+    check_stream(engine, frames, preset=preset, **params)
 
 
 @pytest.mark.parametrize("level", [(0, 0), (128, 128), (7, 200), (255, 0)])
@@ -134,15 +146,15 @@ def test_known_shift(engine, shift):
     assert np.mean(inner == shift) > 0.95, "the reference must recover a whole-frame shift"
 
 
-def test_synthetic_clip_paper_setting(engine):
-    clip = SyntheticClip(5, seed=3)
-    ref = check_stream(engine, list(clip), block_size=8, search_range=16, scale=2)
+def test_synthetic_clip_paper_setting(engine, preset):
+    clip = SyntheticClip(6, seed=3)
+    ref = check_stream(engine, list(clip), preset=preset, block_size=8, search_range=16, scale=2, fps=25.0)
     assert any(r.obstacles for r in ref)
 
 
-def test_maps_off(engine):
+def test_maps_off(engine, preset):
     clip = SyntheticClip(3, height=120, width=160, seed=5)
-    check_stream(engine, list(clip), block_size=8, search_range=8, scale=1, maps=False)
+    check_stream(engine, list(clip), preset=preset, block_size=8, search_range=8, scale=1, maps=False)
 
 
 def test_periodic_texture_tie_break(engine):
@@ -156,7 +168,7 @@ def test_periodic_texture_tie_break(engine):
 
 @given(data=st.data())
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-def test_hypothesis_random_streams(engine, data):
+def test_hypothesis_random_streams(engine, preset, data):
     # A few (S, R, scale) settings with any frame size: kernels compile once per setting.
     block_size, search_range, scale = data.draw(st.sampled_from([(8, 16, 2), (4, 3, 1), (1, 2, 1), (5, 0, 3), (6, 9, 1)]))
     min_side = block_size * scale
@@ -170,7 +182,7 @@ def test_hypothesis_random_streams(engine, data):
     # Mix pure noise with a shifted copy so that both unique minima and ties occur.
     frames = [base, np.roll(base, data.draw(st.integers(-4, 4)), axis=1), rng.integers(0, 256, shape, dtype=np.uint8)]
     min_column_blocks = data.draw(st.integers(1, 3))
-    check_stream(engine, frames, block_size=block_size, search_range=search_range, scale=scale,
+    check_stream(engine, frames, preset=preset, block_size=block_size, search_range=search_range, scale=scale,
                  min_column_blocks=min_column_blocks)
 
 
@@ -187,11 +199,11 @@ def test_block_match_function(engine):
         assert_same_array(name, r, d)
 
 
-def test_batch_of_streams(engine):
+def test_batch_of_streams(engine, preset):
     backend, variant = engine
-    clips = [SyntheticClip(4, height=96, width=128, seed=s, pan=p) for s, p in ((1, 2), (2, -3), (3, 0))]
+    clips = [SyntheticClip(6, height=96, width=128, seed=s, pan=p) for s, p in ((1, 2), (2, -3), (3, 0))]
     frames = np.stack([np.stack(list(c)) for c in clips], axis=1)  # (time, stream, H, W, 3)
-    params = dict(block_size=8, search_range=8, scale=1)
+    params = dict(preset=preset, block_size=8, search_range=8, scale=1)
     dev = bbme.BatchDetector(streams=3, backend=backend, variant=variant, **params)
     assert dev.process(frames[0]) is None
     batched = [dev.process(batch) for batch in frames[1:]]

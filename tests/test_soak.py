@@ -44,7 +44,7 @@ def test_a_leak_is_caught(soak, monkeypatch):
     process = bbme.Detector.process
 
     def leaky(self, frame):
-        kept.append(np.ones(2**16, np.uint8))  # 64 KiB a frame, never released
+        kept.append(np.ones(2**18, np.uint8))  # 256 KiB a frame, never released: 100 MiB in all
         return process(self, frame)
 
     monkeypatch.setattr(bbme.Detector, "process", leaky)

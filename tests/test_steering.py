@@ -88,7 +88,7 @@ def test_full_width_path():
 
 def test_steer_from_a_result_of_the_detector():
     clip = SyntheticClip(3, height=240, width=320)
-    det = bbme.Detector(backend="numpy", block_size=8, search_range=8)
+    det = bbme.Detector(backend="numpy", preset="paper", block_size=8, search_range=8)
     det.process(clip[0])
     result = det.process(clip[1])
     assert result.obstacles, "the generated walkers should be detected"

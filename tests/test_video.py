@@ -341,9 +341,10 @@ def test_video_appears_only_when_complete(tmp_path, clip):
 
 @pytest.fixture(scope="module")
 def detected():
-    """A generated frame, its result with maps, and the detector's parameters."""
+    """A generated frame, its result (the paper's rule, which reports from the first frame) with maps,
+    and the detector's parameters."""
     frames = SyntheticClip(2, height=240, width=320, seed=1)
-    det = bbme.Detector(backend="numpy", search_range=8)
+    det = bbme.Detector(backend="numpy", preset="paper", search_range=8)
     det.process(frames[0])
     result = det.process(frames[1])
     assert result.obstacles
