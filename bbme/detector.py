@@ -9,6 +9,7 @@ import numpy as np
 
 from .backends import resolve, warn_fallback
 from .backends.fallback import check_fallback, open_guarded_stream
+from .backends.gapped import GappedStreams
 from .exclusive import ExclusiveUse
 from .params import Geometry, Params, check_frame, check_grey, check_int
 from .presets import DEFAULT_PRESET, resolve_preset
@@ -65,6 +66,11 @@ class _StreamingBase:
         """Index the next frame will get."""
         return self._index
 
+    @property
+    def frame_gap(self) -> int:
+        """Frames between the two frames each result compares (the preset's ``baseline_s`` at ``fps``)."""
+        return self.preset.frame_gap(self.fps)
+
     def memory(self) -> dict[str, int]:
         """Bytes held per the whole stream state: ``{"device": ..., "host": ...}``."""
         return self._stream.memory() if self._stream is not None else {"device": 0, "host": 0}
@@ -92,9 +98,10 @@ class _StreamingBase:
     def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
         with self._in_use:
             if self._stream is None:
-                self._stream = open_guarded_stream(self._backend, geometry, variant=self._variant,
-                                                   batch=self._batch, fallback=self.fallback,
-                                                   confidence=self.preset.confidence)
+                self._stream = GappedStreams(
+                    lambda: open_guarded_stream(self._backend, geometry, variant=self._variant, batch=self._batch,
+                                                fallback=self.fallback, confidence=self.preset.confidence),
+                    self.frame_gap)
                 self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
                                           path_width=self.path_width, margin=self.margin)
                 self._geometry = geometry
@@ -117,6 +124,7 @@ class _StreamingBase:
             steering=found.steering, detections=found.detections, tracks=found.tracks or [],
             valid=found.valid if maps else None, second=out.second if maps else None,
             texture=out.texture if maps else None, background=found.background,
+            frame_gap=min(self.frame_gap, self._index - 1),
         )
 
 

@@ -19,6 +19,7 @@ import numbers
 from dataclasses import dataclass, fields
 
 from .params import check_int
+from .stages.egomotion import ORDERS
 
 __all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "resolve_preset"]
 
@@ -36,9 +37,18 @@ class Preset:
     confidence : bool
         Compute match confidence (steps 4b, 4c, 10); blocks that fail it
         neither vote for the background nor count as moving.
+    baseline_s : float or None
+        Time between the two frames compared: each frame is compared with
+        the one ``round(fps * baseline_s)`` frames before it (at least one);
+        ``None``, or a detector without a frame rate, compares consecutive
+        frames, as the paper does.
     uniqueness : int
         Percent by which every candidate more than a pixel from the winner
         must be worse than the winner (StereoBM's ``uniquenessRatio``).
+    distinctness : int
+        Percent of the block's texture (its SAD against itself shifted by a
+        pixel) by which every candidate more than a pixel from the winner
+        must be worse than the winner.
     min_texture : int
         Mean absolute horizontal gradient, grey levels, a block needs.
     background : str
@@ -79,8 +89,10 @@ class Preset:
     name: str
     description: str
     confidence: bool = False
+    baseline_s: float | None = None
     uniqueness: int = 15
-    min_texture: int = 4
+    distinctness: int = 50
+    min_texture: int = 2
     background: str = "peak"
     fit_terms: int = 5
     min_fit_blocks: int = 20
@@ -100,16 +112,20 @@ class Preset:
     stop_ttc_frames: float = 15.0
 
     def __post_init__(self) -> None:
-        for name in ("uniqueness", "min_texture", "min_fit_blocks", "region_bridge"):
+        for name in ("uniqueness", "distinctness", "min_texture", "min_fit_blocks", "region_bridge"):
             check_int(name, getattr(self, name), minimum=0)
         for name in ("min_region_blocks", "confirm_hits", "confirm_window", "hold"):
             check_int(name, getattr(self, name), minimum=1)
         check_int("max_misses", self.max_misses, minimum=0)
-        if self.fit_terms not in (1, 3, 5) or isinstance(self.fit_terms, bool):
-            raise ValueError(f"fit_terms must be 1, 3 or 5, got {self.fit_terms!r}")
+        if self.fit_terms not in ORDERS or isinstance(self.fit_terms, bool):
+            raise ValueError(f"fit_terms must be one of {list(ORDERS)}, got {self.fit_terms!r}")
         if self.confirm_hits > self.confirm_window:
             raise ValueError(f"confirm_hits must be <= confirm_window ({self.confirm_window}), "
                              f"got {self.confirm_hits}")
+        if self.baseline_s is not None and (isinstance(self.baseline_s, bool)
+                                            or not isinstance(self.baseline_s, numbers.Real)
+                                            or not math.isfinite(self.baseline_s) or self.baseline_s <= 0):
+            raise ValueError(f"baseline_s must be None or a positive number of seconds, got {self.baseline_s!r}")
         for name in ("spread_floor", "spreads", "min_residual", "min_iou", "stop_ttc_s", "stop_ttc_frames"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
@@ -126,6 +142,12 @@ class Preset:
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
+    def frame_gap(self, fps: float | None) -> int:
+        """Frames between the two frames compared at ``fps`` (see ``baseline_s``)."""
+        if self.baseline_s is None or fps is None:
+            return 1
+        return max(1, math.floor(fps * self.baseline_s + 0.5))
+
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
@@ -134,7 +156,8 @@ PRESETS: dict[str, Preset] = {
     "default": Preset(
         "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
                    "and steering with hysteresis",
-        confidence=True, background="fit", obstacles="regions", tracking=True, hold=3),
+        confidence=True, baseline_s=0.1, background="fit", obstacles="regions", min_region_blocks=6,
+        tracking=True, hold=5),
 }
 
 

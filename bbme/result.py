@@ -122,6 +122,10 @@ class Result:
     background : BackgroundModel or None
         The fitted background motion (presets that fit one); ``None`` also
         when too few blocks were confident to fit it.
+    frame_gap : int
+        Frames between the two frames compared: ``motion`` is the motion
+        from frame ``frame_index - frame_gap`` (frame 0 while the stream
+        starts) to this one (see the preset's ``baseline_s``).
     """
 
     frame_index: int
@@ -145,6 +149,7 @@ class Result:
     second: np.ndarray | None = None
     texture: np.ndarray | None = None
     background: object | None = None
+    frame_gap: int = 1
 
     @property
     def frame_width(self) -> int:

@@ -27,7 +27,7 @@ def searchable_range(geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
 
 
 def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, texture: np.ndarray, *,
-                     geometry: Geometry, uniqueness: int, min_texture: int) -> np.ndarray:
+                     geometry: Geometry, uniqueness: int, distinctness: int, min_texture: int) -> np.ndarray:
     """Blocks whose match is trustworthy.
 
     A block is confident when all three hold:
@@ -36,7 +36,13 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
       grey levels per pixel pair, ``texture >= min_texture * S * (S - 1)``;
     * **uniqueness**: no candidate more than a pixel from the winner comes
       within ``uniqueness`` percent of its cost,
-      ``100 * second > (100 + uniqueness) * cost`` (StereoBM's test);
+      ``100 * second > (100 + uniqueness) * cost`` (StereoBM's test), nor
+      within ``distinctness`` percent of the block's texture,
+      ``100 * (second - cost) >= distinctness * texture``: the ratio alone
+      says little where the winner's cost is near 0 (clean images,
+      repeating patterns), while a candidate a period away on a repeating
+      pattern is worse than the winner by far less than the block's own
+      one-pixel self-difference;
     * **a minimum inside the range**: the winner is not at either end of the
       motions the block can search (:func:`searchable_range`), where the
       true minimum may lie beyond: the search range's ends, and at the frame's
@@ -47,7 +53,7 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
     motion, cost, second, texture : (grid_height, grid_width) int32
         The device's maps (steps 4, 4b, 4c).
     geometry : Geometry
-    uniqueness : int
+    uniqueness, distinctness : int
         Percent, >= 0.
     min_texture : int
         Grey levels, >= 0.
@@ -59,7 +65,9 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
     g = geometry
     pairs = g.block_size * (g.block_size - 1)
     textured = texture.astype(np.int64) >= min_texture * pairs
-    unique = 100 * second.astype(np.int64) > (100 + uniqueness) * cost.astype(np.int64)
+    best, runner_up = cost.astype(np.int64), second.astype(np.int64)
+    unique = (100 * runner_up > (100 + uniqueness) * best) \
+        & (100 * (runner_up - best) >= distinctness * texture.astype(np.int64))
     lowest, highest = searchable_range(g)
     inside = (motion > lowest[None, :]) & (motion < highest[None, :])
     return textured & unique & inside

@@ -23,8 +23,9 @@ import numpy as np
 
 __all__ = ["TERMS", "BackgroundModel", "fit_background"]
 
-#: The model's terms in order; a fit uses the first 1, 3 or 5 of them.
+#: The model's terms in order; a fit uses the first 1, 3 or 5 of them (:data:`ORDERS`).
 TERMS = ("1", "x", "y", "x^2", "x*y")
+ORDERS = (1, 3, 5)
 #: Tukey's biweight tuning constant: 95 % efficiency on Gaussian residuals.
 TUKEY_C = 4.685
 #: MAD to standard deviation for Gaussian residuals.
@@ -121,7 +122,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     count = int(used.sum())
     if count < max(min_blocks, 1):
         return None
-    terms = max(t for t in (1, 3, 5) if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
+    terms = max(t for t in ORDERS if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
     a, u = design[used, :terms], values[used]
     p = np.zeros(terms)
     p[0] = _median(u)

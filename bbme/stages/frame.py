@@ -80,7 +80,8 @@ class HostStages:
             mask, projection, top, bottom = out.mask, out.projection, out.column_top, out.column_bottom
         else:
             valid = confident_blocks(out.motion, out.cost, out.second, out.texture, geometry=g,
-                                     uniqueness=p.uniqueness, min_texture=p.min_texture)
+                                     uniqueness=p.uniqueness, distinctness=p.distinctness,
+                                     min_texture=p.min_texture)
             if p.background == "fit":
                 model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks,
                                        spread_floor=p.spread_floor, max_terms=p.fit_terms)
