@@ -15,7 +15,7 @@ from .result import Obstacle
 
 __all__ = [
     "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
-    "block_match", "runner_up", "texture", "neighbour_costs", "NO_RUNNER_UP", "NO_NEIGHBOUR", "magnitude_image", "histogram", "peak_threshold", "column_extents",
+    "block_match", "runner_up", "texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
     "find_obstacles", "reduce",
 ]
 
@@ -160,49 +160,6 @@ def runner_up(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, block_size:
         away = inside[None, :] & (np.abs(m - motion) > 1)
         best = np.where(away, np.minimum(best, sad), best)
     return best.astype(np.int32)
-
-
-#: ``neighbour_costs`` of a neighbour whose candidate lies outside the previous frame or the search range.
-NO_NEIGHBOUR = -1
-
-
-def neighbour_costs(prev: np.ndarray, cur: np.ndarray, motion: np.ndarray, block_size: int, search_range: int):
-    """The SADs of the winner's two neighbouring motions, ``m* - 1`` and ``m* + 1`` (step 4d).
-
-    Parameters
-    ----------
-    prev, cur : (H, W) uint8
-        Previous and current processed grey frames.
-    motion : (H // S, W // S) int32
-        The winners (:func:`block_match`).
-    block_size, search_range : int
-
-    Returns
-    -------
-    below, above : (H // S, W // S) int32
-        ``SAD(m* - 1)`` and ``SAD(m* + 1)``: the candidates one pixel either
-        side of the winner, which a parabola through the three places the
-        sub-pixel minimum between. :data:`NO_NEIGHBOUR` where that motion is
-        outside ``[-R, R]`` or its candidate outside ``prev``.
-    """
-    s = block_size
-    height, width = cur.shape
-    gh, gw = height // s, width // s
-    cur_blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
-    prev_rows = prev[: gh * s].astype(np.int32)
-    block_x = (np.arange(gw) * s)[None, :]
-    rows = np.arange(gh)[:, None]
-    out = []
-    for step in (-1, 1):
-        m = motion.astype(np.int64) + step
-        x = block_x - m  # the candidate's left column
-        ok = (np.abs(m) <= search_range) & (x >= 0) & (x + s <= width)
-        columns = np.clip(x, 0, width - s)[..., None] + np.arange(s)  # (gh, gw, s)
-        pixel_rows = rows[..., None] * s + np.arange(s)[None, None, :]  # (gh, 1, s)
-        candidate = prev_rows[pixel_rows[:, :, :, None], columns[:, :, None, :]]  # (gh, gw, s, s)
-        sad = np.abs(cur_blocks.transpose(0, 2, 1, 3) - candidate).sum(axis=(2, 3))
-        out.append(np.where(ok, sad, NO_NEIGHBOUR).astype(np.int32))
-    return out[0], out[1]
 
 
 def texture(cur: np.ndarray, block_size: int) -> np.ndarray:
