@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from .params import check_int
 from .result import Obstacle, Result
 
-__all__ = ["Decision", "Steering", "steer", "check_steering_options"]
+__all__ = ["Decision", "Steering", "steer", "check_steering_options", "straight_band"]
 
 
 class Decision(str, enum.Enum):
@@ -85,6 +85,13 @@ def check_steering_options(*, path_width, margin) -> tuple[float, float]:
     """Validate :func:`steer`'s ``path_width`` and ``margin``; return them as floats."""
     return (_check_fraction("path_width", path_width, low=0.0, high=1.0, low_inclusive=False),
             _check_fraction("margin", margin, low=0.0, high=1.0, low_inclusive=True))
+
+
+def straight_band(frame_width: int, path_width: float) -> tuple[int, int]:
+    """The columns ``(x0, x1)`` of the robot's path straight ahead (rule 2 of :func:`steer`), ``x1`` exclusive."""
+    need = min(frame_width, max(1, math.ceil(path_width * frame_width)))
+    left = (frame_width - need) // 2
+    return left, left + need
 
 
 def _obstacle_spans(obstacles, frame_width: int, margin_px: int) -> list[tuple[int, int]]:
@@ -198,10 +205,10 @@ def steer(result_or_obstacles, frame_width: int | None = None, *, path_width: fl
     path_width = _check_fraction("path_width", path_width, low=0.0, high=1.0, low_inclusive=False)
     margin = _check_fraction("margin", margin, low=0.0, high=1.0, low_inclusive=True)
 
-    need = min(width, max(1, math.ceil(path_width * width)))
+    straight_left, straight_right = straight_band(width, path_width)
+    need = straight_right - straight_left
     margin_px = int(round(margin * width))
     free = free_intervals(obstacles, width, margin=margin_px)
-    straight_left = (width - need) // 2
 
     best = None  # (|shift|, -interval width, shift, interval)
     for x0, x1 in free:

@@ -35,7 +35,7 @@ BLOCKS_PER_TERM = 10
 ITERATIONS = 10
 #: Coefficients (pixels) that move less than this between iterations have converged: far below
 #: the half pixel by which integer motions are off anyway.
-TOLERANCE = 1e-3
+TOLERANCE = 1e-2
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..result import Obstacle
-from ..steering import Decision, Steering, steer
+from ..steering import Decision, Steering, steer, straight_band
 from .tracking import Track
 
 __all__ = ["SteeringFilter"]
@@ -47,9 +47,10 @@ class SteeringFilter:
 
     def imminent(self, tracks: list[Track], frame_width: int) -> list[Track]:
         """Confirmed tracks in the straight-ahead band whose time to contact is below the limit."""
-        band = steer([], frame_width, path_width=self.path_width)
-        x0 = (frame_width - band.path_width) // 2
-        x1 = x0 + band.path_width
+        if not tracks:
+            return []
+        band = straight_band(frame_width, self.path_width)
+        x0, x1 = band
         close = []
         for track in tracks:
             if not track.confirmed or track.box.x1 <= x0 or track.box.x0 >= x1:

@@ -38,36 +38,42 @@ def box_iou(a: Obstacle, b: Obstacle) -> float:
 
 
 class _ConstantVelocity:
-    """A 1-D constant-velocity Kalman filter: state (value, rate per frame)."""
+    """A 1-D constant-velocity Kalman filter: state (value, rate per frame), covariance [[a, b], [b, c]].
+
+    Written out in plain floats: the 2 x 2 algebra costs less so than as NumPy arrays.
+    """
 
     def __init__(self, value: float, *, measurement_sd: float, acceleration_sd: float):
-        self.x = np.array([value, 0.0])
-        self.p = np.diag([measurement_sd ** 2, (measurement_sd / 2) ** 2])
+        self.x, self.v = float(value), 0.0
+        self.a, self.b, self.c = measurement_sd ** 2, 0.0, (measurement_sd / 2) ** 2
         self.r = measurement_sd ** 2
-        # Piecewise-constant white acceleration over one frame.
-        q = acceleration_sd ** 2
-        self.q = q * np.array([[0.25, 0.5], [0.5, 1.0]])
+        # Piecewise-constant white acceleration over one frame: q * [[1/4, 1/2], [1/2, 1]].
+        self.q = acceleration_sd ** 2
 
     def predict(self) -> float:
-        f = np.array([[1.0, 1.0], [0.0, 1.0]])
-        self.x = f @ self.x
-        self.p = f @ self.p @ f.T + self.q
-        return float(self.x[0])
+        self.x += self.v
+        a, b, c, q = self.a, self.b, self.c, self.q
+        self.a = a + 2 * b + c + q / 4
+        self.b = b + c + q / 2
+        self.c = c + q
+        return self.x
 
     def update(self, value: float) -> None:
-        innovation = value - self.x[0]
-        s = self.p[0, 0] + self.r
-        gain = self.p[:, 0] / s
-        self.x = self.x + gain * innovation
-        self.p = self.p - np.outer(gain, self.p[0, :])
+        innovation = value - self.x
+        s = self.a + self.r
+        k0, k1 = self.a / s, self.b / s
+        self.x += k0 * innovation
+        self.v += k1 * innovation
+        a, b, c = self.a, self.b, self.c
+        self.a, self.b, self.c = a - k0 * a, b - k0 * b, c - k1 * b
 
     @property
     def value(self) -> float:
-        return float(self.x[0])
+        return self.x
 
     @property
     def rate(self) -> float:
-        return float(self.x[1])
+        return self.v
 
 
 @dataclass(frozen=True)

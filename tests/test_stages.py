@@ -1,0 +1,239 @@
+"""The host stages of the default preset, one by one, on hand-made inputs whose answer is known."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import bbme
+from bbme import reference
+from bbme.params import Params
+from bbme.presets import PRESETS, Preset, resolve_preset
+from bbme.result import Obstacle
+from bbme.stages.confidence import confident_blocks, searchable_range
+from bbme.stages.egomotion import fit_background
+from bbme.stages.hysteresis import SteeringFilter
+from bbme.stages.moving import moving_blocks
+from bbme.stages.regions import moving_regions
+from bbme.stages.tracking import Tracker, box_iou
+from bbme.synthetic import SyntheticClip
+
+GEOMETRY = Params(block_size=8, search_range=6, scale=1).geometry((48, 80))  # 6 x 10 blocks
+
+
+def grid(value, dtype=np.int32):
+    return np.full(GEOMETRY.grid_shape, value, dtype=dtype)
+
+
+# -- confidence ------------------------------------------------------------------------------------
+
+def test_searchable_range_is_cut_at_the_frame_edges():
+    lowest, highest = searchable_range(GEOMETRY)
+    # Block column 0 (x0 = 0) cannot look left of the frame: motions <= 0 only; the last (x0 = 72) the other way.
+    assert (lowest[0], highest[0]) == (-6, 0) and (lowest[-1], highest[-1]) == (0, 6)
+    assert (lowest[5], highest[5]) == (-6, 6)
+
+
+def confidence(motion, cost, second, texture, **options):
+    settings = {"uniqueness": 15, "distinctness": 50, "min_texture": 2, **options}
+    return confident_blocks(grid(motion), grid(cost), grid(second), grid(texture), geometry=GEOMETRY, **settings)
+
+
+def test_each_confidence_test_rejects_its_own_case():
+    pairs = 8 * 7
+    good = dict(motion=1, cost=100, second=1000, texture=10 * pairs)
+    assert confidence(**good)[:, 1:-1].all()
+    assert not confidence(**dict(good, texture=2 * pairs - 1)).any(), "textureless"
+    assert not confidence(**dict(good, second=114)).any(), "runner-up within 15 % of the winner"
+    # Within the ratio but closer than half the texture: a repeating pattern on a clean image.
+    assert not confidence(**dict(good, cost=0, second=10 * pairs // 2 - 1)).any()
+    assert confidence(**dict(good, cost=0, second=10 * pairs // 2))[:, 1:-1].all()
+    # A winner at an end of the searchable range may be the best of a cut-off range.
+    at_end = confidence(**dict(good, motion=6))
+    assert not at_end.any()
+    edge = confidence(**dict(good, motion=0))
+    assert not edge[:, 0].any() and not edge[:, -1].any() and edge[:, 1:-1].all()
+
+
+def test_no_runner_up_counts_as_unique():
+    pairs = 8 * 7
+    assert confidence(motion=1, cost=5, second=reference.NO_RUNNER_UP, texture=3 * pairs)[:, 1:-1].all()
+
+
+# -- ego-motion ------------------------------------------------------------------------------------
+
+def field(gh, gw, p):
+    rows, cols = np.mgrid[0:gh, 0:gw]
+    x = (cols + 0.5) / gw * 2 - 1
+    y = (rows + 0.5) / gh * 2 - 1
+    return p[0] + p[1] * x + p[2] * y + p[3] * x * x + p[4] * x * y
+
+
+@pytest.mark.parametrize("coefficients", [(3, 0, 0, 0, 0), (-2, 0, 0, 1.5, 0), (0, 6, 0, 0, 4), (1, -4, 2, 1, -3)],
+                         ids=["pan", "yaw", "forward over a floor", "all"])
+def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
+    gh, gw = 30, 40
+    motion = np.rint(field(gh, gw, coefficients)).astype(np.int32)
+    motion[5:25, 10:16] = 12  # a walker: 120 of 1200 blocks moving otherwise
+    confident = np.ones((gh, gw), bool)
+    confident[::7, ::3] = False
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    truth = field(gh, gw, coefficients)
+    background = np.ones((gh, gw), bool)
+    background[5:25, 10:16] = False
+    assert np.abs(model.field - truth)[background].max() < 0.6  # within the rounding of integer motions
+    assert model.spread == 0.5 and model.inliers < model.blocks
+    moving = moving_blocks(motion, confident, model, spreads=3.0, min_residual=1.5)
+    assert moving[5:25, 10:16][confident[5:25, 10:16]].all() and not moving[background].any()
+
+
+def test_fit_needs_enough_blocks_and_fits_fewer_terms_with_few():
+    motion = np.full((30, 40), 2, np.int32)
+    confident = np.zeros((30, 40), bool)
+    confident[0, :19] = True
+    assert fit_background(motion, confident, min_blocks=20, spread_floor=0.5) is None
+    confident[0, :25] = True
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    assert len(model.coefficients) == 1 and model.coefficients[0] == pytest.approx(2)
+    assert not moving_blocks(motion, confident, None, spreads=3, min_residual=1.5).any()
+
+
+def test_a_followed_walker_moves_against_the_background():
+    # The camera follows the walker: the walker is still, the background moves: both directions count.
+    motion = np.full((30, 40), -4, np.int32)
+    motion[8:22, 18:24] = 0
+    confident = np.ones((30, 40), bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    moving = moving_blocks(motion, confident, model, spreads=3, min_residual=1.5)
+    assert moving[8:22, 18:24].all() and moving.sum() == 14 * 6
+
+
+# -- regions -----------------------------------------------------------------------------------------
+
+def test_regions_bridge_small_gaps_and_need_enough_blocks():
+    mask = np.zeros((10, 12), bool)
+    mask[2:6, 1] = True
+    mask[2:6, 3] = True       # two blocks away from column 1: one region with bridge 1
+    mask[8, 10] = True        # a speck
+    regions = moving_regions(mask, block_size=8, scale=2, min_blocks=6, bridge=1)
+    assert regions == [Obstacle(x0=16, y0=32, x1=64, y1=96, blocks=8)]
+    assert moving_regions(mask, block_size=8, scale=2, min_blocks=6, bridge=0) == []
+    assert len(moving_regions(mask, block_size=8, scale=2, min_blocks=1, bridge=0)) == 3
+    assert moving_regions(np.zeros((4, 4), bool), block_size=8, scale=1, min_blocks=1) == []
+
+
+# -- tracking ----------------------------------------------------------------------------------------
+
+def box(x0, width=40, y0=10, height=100, blocks=10):
+    return Obstacle(x0=int(x0), y0=y0, x1=int(x0 + width), y1=y0 + height, blocks=blocks)
+
+
+def make_tracker(**options):
+    settings = dict(cell=16, confirm_hits=3, confirm_window=5, max_misses=2, min_iou=0.1, fps=20.0)
+    return Tracker(**{**settings, **options})
+
+
+def test_a_track_is_confirmed_after_three_of_five_and_kept_through_a_short_gap():
+    tracker = make_tracker()
+    seen = [tracker.update([box(100 + 4 * t)]) for t in range(3)]
+    assert [t[0].confirmed for t in seen] == [False, False, True]
+    assert len({t[0].track_id for t in seen}) == 1
+    gap = [tracker.update([]) for _ in range(2)]
+    assert all(t and t[0].confirmed and t[0].misses == i + 1 for i, t in enumerate(gap))
+    assert gap[1][0].box.x0 > seen[-1][0].box.x0, "kept moving with its velocity"
+    assert tracker.update([]) == [], "dropped after max_misses"
+
+
+def test_a_stray_detection_never_confirms():
+    tracker = make_tracker()
+    assert tracker.update([box(50)])[0].confirmed is False
+    # Unconfirmed, it lives while 3 hits in 5 frames are still possible: 2 misses, not 3.
+    assert tracker.update([]) and tracker.update([]) and tracker.update([]) == []
+
+
+def test_velocity_expansion_time_to_contact_and_motion_labels():
+    tracker = make_tracker(max_misses=5)
+    for t in range(20):  # centre fixed, width growing 5 % a frame: approaching, about 20 frames to contact
+        width = 40 * 1.05 ** t
+        tracks = tracker.update([box(300 - width / 2, width=width)])
+    approaching = tracks[0]
+    assert approaching.motion == "approaching" and approaching.expansion > 0.03
+    assert 10 < approaching.ttc_frames < 40 and approaching.ttc_s == pytest.approx(approaching.ttc_frames / 20)
+    crossing = make_tracker()
+    for t in range(10):
+        tracks = crossing.update([box(100 + 8 * t)])
+    assert tracks[0].motion == "crossing" and tracks[0].velocity == pytest.approx(8, abs=1.5)
+    assert tracks[0].ttc_frames is None
+    receding = make_tracker()
+    for t in range(15):
+        tracks = receding.update([box(300, width=80 * 0.96 ** t)])
+    assert tracks[0].motion == "receding" and tracks[0].ttc_frames is None
+
+
+def test_tracks_are_snapshots_and_one_to_one():
+    tracker = make_tracker()
+    first = tracker.update([box(0), box(200)])
+    second = tracker.update([box(4), box(204)])
+    assert first[0].age == 0 and second[0].age == 1, "an earlier frame's tracks do not change"
+    assert {t.track_id for t in second} == {1, 2}
+    assert box_iou(box(0), box(20)) == pytest.approx(20 * 100 / (60 * 100))
+
+
+# -- hysteresis --------------------------------------------------------------------------------------
+
+def test_a_decision_changes_only_once_it_has_held():
+    steering = SteeringFilter(hold=3, path_width=0.3, margin=0.0, stop_ttc_s=1.0, stop_ttc_frames=15)
+    ahead = [Obstacle(250, 0, 400, 100)]  # steer(): left
+    decisions = [steering.update(obs, [], 640).decision.value
+                 for obs in [[], ahead, [], ahead, ahead, ahead, []]]
+    assert decisions == ["straight", "straight", "straight", "straight", "straight", "left", "left"]
+
+
+def test_an_imminent_obstacle_stops_at_once():
+    steering = SteeringFilter(hold=10, path_width=0.3, margin=0.0, stop_ttc_s=1.0, stop_ttc_frames=15)
+    tracker = make_tracker(fps=20.0, max_misses=5)
+    for t in range(12):
+        width = 60 * 1.2 ** t  # doubling in under 4 frames: contact in about 5 frames, 0.3 s at 20 fps
+        tracks = tracker.update([box(320 - width / 2, width=width)])
+    ahead = [t.box for t in tracks if t.confirmed]
+    assert steering.update(ahead, tracks, 640).decision.value == "stop"
+    assert steering.imminent(tracks, 640)
+
+
+# -- presets -------------------------------------------------------------------------------------------
+
+def test_presets_validate_and_resolve():
+    assert resolve_preset("paper") is PRESETS["paper"] and resolve_preset(PRESETS["default"]) is PRESETS["default"]
+    with pytest.raises(ValueError, match="preset must be one of"):
+        resolve_preset("fastest")
+    with pytest.raises(TypeError, match="preset"):
+        resolve_preset(3)
+    with pytest.raises(ValueError, match="needs confidence"):
+        Preset("x", "", background="fit")
+    with pytest.raises(ValueError, match="baseline_s"):
+        replace(PRESETS["default"], baseline_s=0)
+    with pytest.raises(ValueError, match="confirm_hits must be <= confirm_window"):
+        replace(PRESETS["default"], confirm_hits=6)
+    with pytest.raises(ValueError, match="fit_terms"):
+        replace(PRESETS["default"], fit_terms=4)
+    assert PRESETS["default"].frame_gap(30) == 3 and PRESETS["default"].frame_gap(25) == 3
+    assert PRESETS["default"].frame_gap(10) == 1 and PRESETS["default"].frame_gap(None) == 1
+    assert PRESETS["paper"].frame_gap(30) == 1
+
+
+# -- the time baseline ------------------------------------------------------------------------------
+
+def test_each_frame_is_compared_with_the_frame_gap_before_it():
+    clip = list(SyntheticClip(8, height=96, width=128, seed=4))
+    detector = bbme.Detector(backend="numpy", scale=1, search_range=8, fps=30.0)
+    assert detector.frame_gap == 3
+    results = [detector.process(f) for f in clip]
+    assert results[0] is None
+    geometry = detector.geometry
+    for t, result in enumerate(results[1:], start=1):
+        earlier = max(0, t - 3)
+        assert result.frame_gap == t - earlier
+        expected = reference.process_pair(clip[earlier], clip[t], geometry)
+        assert np.array_equal(result.motion, expected["motion"]) and np.array_equal(result.cost, expected["cost"])
