@@ -9,6 +9,7 @@ NumPy reference in :mod:`bbme.reference`.
 
 from .backends import BackendUnavailableError, backends, unavailable, variants
 from .detector import BatchDetector, Detector, block_match
+from .multidevice import MultiDeviceBatch
 from .params import Params
 from .presets import PRESETS, Preset
 from .result import Obstacle, Result
@@ -18,7 +19,7 @@ from .steering import Decision, Steering, steer
 __version__ = "0.1.0"
 
 __all__ = [
-    "Detector", "BatchDetector", "block_match", "backends", "unavailable", "variants",
+    "Detector", "BatchDetector", "MultiDeviceBatch", "block_match", "backends", "unavailable", "variants",
     "Params", "Preset", "PRESETS", "Result", "Obstacle", "Track", "BackendUnavailableError", "steer", "Steering",
     "Decision",
     "__version__",

@@ -17,6 +17,7 @@ COMMANDS = {
     "ros2": ("bbme.commands.ros2", "run the detector as a ROS 2 node (pip install 'bbme[ros2]')"),
     "backends": ("bbme.commands.backends", "list what can run here and why the rest cannot"),
     "bench": ("bbme.commands.bench", "benchmark every backend and kernel variant"),
+    "batch": ("bbme.commands.batch", "run every recording of a fleet on every core and GPU here, or on a Ray cluster"),
     "evaluate": ("bbme.commands.evaluate", "score detector configurations against ground truth"),
     "scenes": ("bbme.commands.scenes", "write generated sequences with ground truth (MOTChallenge layout)"),
 }

@@ -8,7 +8,7 @@ complete. See docs/FLEET.md.
 """
 
 from .batch import ENGINES, BatchError, BatchReport, run_batch
-from .devices import Device, assign_streams, registry_devices, stream_devices, usable_cores, visible_gpus, worker_devices
+from ..devices import Device, assign_streams, registry_devices, stream_devices, usable_cores, visible_gpus, worker_devices
 from .inputs import Recording, discover, recording_id
 from .schedule import Event
 from .work import Layout, Unit, plan_units

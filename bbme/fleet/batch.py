@@ -28,7 +28,7 @@ from ..outputs import OutputError, check_outputs
 from ..params import check_int
 from ..presets import DEFAULT_PRESET, Preset, resolve_preset
 from .assemble import assemble_recording, complete_units, counts_from_dict, remove_partials
-from .devices import worker_devices
+from ..devices import worker_devices
 from .inputs import discover, recording_id
 from .local import run_local
 from .lock import folder_lock
@@ -202,7 +202,7 @@ def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", 
     engine : {"local", "ray"}, keyword-only
         Worker processes on this machine, or actors on a Ray cluster.
     backend, devices, workers : keyword-only
-        Where the workers run (:func:`bbme.fleet.devices.worker_devices`; for
+        Where the workers run (:func:`bbme.devices.worker_devices`; for
         Ray, :func:`bbme.fleet.ray_engine.run_ray`).
     address, num_cpus : keyword-only
         The Ray cluster (``"auto"``, ``HOST:PORT``, or ``None`` for a local one

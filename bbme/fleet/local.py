@@ -117,7 +117,7 @@ def run_local(units: list[Unit], *, devices: list[str], options: dict, out_dir, 
     ----------
     units : list of Unit
     devices : list of str
-        One backend name per worker (:func:`bbme.fleet.devices.worker_devices`).
+        One backend name per worker (:func:`bbme.devices.worker_devices`).
     options : dict
         Detector keyword arguments (see :func:`bbme.fleet.runner.process_unit`).
     out_dir : path

@@ -22,7 +22,7 @@ import threading
 import time
 import warnings
 
-from .devices import worker_devices
+from ..devices import worker_devices
 from .local import MAX_RESTARTS
 from .runner import classify, process_unit
 from .schedule import Event, Listener, Outcome, Queue

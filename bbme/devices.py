@@ -18,8 +18,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from ..backends import AUTO_PREFERENCE, FAMILIES, backends, get_backend, resolve
-from ..params import check_int
+from .backends import AUTO_PREFERENCE, FAMILIES, backends, get_backend, resolve
+from .params import check_int
 
 __all__ = ["Device", "registry_devices", "visible_gpus", "usable_cores", "worker_devices", "assign_streams",
            "stream_devices"]
