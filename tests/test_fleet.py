@@ -1,0 +1,205 @@
+"""``bbme batch`` and the local engine, for real: worker processes over generated recordings.
+
+Every output is read back and compared with the detector run in this
+process on the same frames; a worker is killed mid-recording and its
+recording must come out the same after the retry.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from bbme.backends import get_backend
+from bbme.backends.fallback import DeviceFaultError
+from bbme.evaluation import evaluate, load_sequence
+from bbme.fleet import BatchError, plan_units, recording_id, run_batch
+from bbme.fleet.inputs import discover
+from bbme.fleet.runner import classify, process_unit
+from bbme.outputs import OutputError
+
+from fleet_helpers import (KillOnce, clip, decoded, expected_lines, partials, read_lines, write_images,
+                           write_truth_beside, write_video)
+
+SCORED = ("recall", "precision", "false_alarm_rate", "steering_agreement", "changes_per_s", "delay_frames_mean")
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fleet")
+    walk = write_video(root / "walk.avi", clip(24, seed=1))
+    write_truth_beside(walk, 24)
+    images = write_images(root / "frames", clip(18, seed=2))
+    other = write_video(root / "other.avi", clip(30, seed=3))
+    listing = root / "fleet.txt"
+    listing.write_text("# the day's drives\nwalk.avi\nframes   # a folder of PNGs\n\nother.avi\n")
+    return {"root": root, "walk": walk, "images": images, "other": other, "listing": listing}
+
+
+def _row(report, path):
+    return next(r for r in report.rows if r["recording"] == recording_id(path))
+
+
+def test_batch_writes_what_the_detector_says_and_a_rerun_skips_it(fleet, tmp_path):
+    out = tmp_path / "out"
+    report = run_batch([fleet["listing"]], out, backend="numpy", workers=2)
+    ids = [recording_id(fleet[k]) for k in ("walk", "images", "other")]
+    assert report.processed == ids and not report.failed and not report.skipped
+    expected = {
+        "walk": expected_lines(decoded(fleet["walk"]), fps=20.0, backend="numpy"),
+        "images": expected_lines(clip(18, seed=2), backend="numpy"),
+        "other": expected_lines(decoded(fleet["other"]), fps=20.0, backend="numpy"),
+    }
+    for key, lines in expected.items():
+        assert read_lines(out / "recordings" / f"{recording_id(fleet[key])}.jsonl") == lines, key
+        assert _row(report, fleet[key])["results"] == len(lines)
+
+    with open(out / "frames.csv", newline="") as table:
+        rows = list(csv.DictReader(table))
+    assert [(r["recording"], int(r["frame"])) for r in rows] == [
+        (recording_id(fleet[k]), line["frame"]) for k in ("walk", "images", "other") for line in expected[k]]
+    assert [r["decision"] for r in rows] == [line["decision"] for k in expected for line in expected[k]]
+    with open(out / "summary.csv", newline="") as table:
+        assert [(r["recording"], r["status"]) for r in csv.DictReader(table)] == [(i, "done") for i in ids]
+
+    # Ground truth beside walk.avi: its metrics are those `bbme evaluate` gives.
+    assert report.evaluation["recordings"] == [ids[0]]
+    reference = evaluate({"default": {"backend": "numpy"}}, [load_sequence(fleet["walk"])], progress=False)
+    metrics = _row(report, fleet["walk"])["evaluation"]["metrics"]
+    for key in SCORED:
+        assert metrics[key] == reference.runs[0].metrics[key], key
+    assert _row(report, fleet["images"])["evaluation"] is None
+
+    assert sorted(w["worker"] for w in report.workers) == ["numpy#0", "numpy#1"]
+    assert sum(w["results"] for w in report.workers) == sum(len(v) for v in expected.values())
+    assert all(w["fps"] > 0 for w in report.workers)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["processed"] == ids and summary["workers"] == report.workers
+    assert not list((out / "units").iterdir()) and not partials(out)
+
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "recordings").iterdir()}
+    again = run_batch([fleet["listing"]], out, backend="numpy", workers=2)
+    assert again.skipped == ids and again.processed == [] and not again.failed
+    assert any(note.startswith("skipped 3 recording(s) complete") for note in again.notes)
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "recordings").iterdir()} == stamps
+    with open(out / "frames.csv", newline="") as table:
+        assert len(list(csv.DictReader(table))) == len(rows)  # the tables still cover every recording
+    assert again.evaluation["pooled"] == report.evaluation["pooled"]
+
+
+def test_a_killed_worker_has_its_recording_retried_on_another(tmp_path):
+    long = write_video(tmp_path / "long.avi", clip(400, seed=4))
+    short = write_video(tmp_path / "short.avi", clip(20, seed=5))
+    kill = KillOnce(recording_id(long))
+    report = run_batch([long, short], tmp_path / "out", backend="numpy", workers=2, on_event=kill)
+    assert kill.killed is not None
+    assert report.processed == [recording_id(long), recording_id(short)] and not report.failed
+    row = _row(report, long)
+    assert row["attempts"] == 2
+    assert len(row["retried_after"]) == 1 and "killed by SIGKILL" in row["retried_after"][0]
+    killed_worker = next(e.worker for e in kill.events if e.pid == kill.killed)
+    assert row["workers"] != [killed_worker]  # the retry went to the other worker
+    assert any(e.kind == "died" and e.pid == kill.killed for e in kill.events)
+    assert read_lines(tmp_path / "out" / "recordings" / f"{recording_id(long)}.jsonl") == \
+        expected_lines(decoded(long), fps=20.0, backend="numpy")
+    assert not partials(tmp_path / "out")
+
+
+def test_split_recordings_join_with_one_frame_of_overlap(tmp_path):
+    frames = clip(30, seed=6)
+    folder = write_images(tmp_path / "seq", frames)
+    report = run_batch([folder], tmp_path / "out", backend="numpy", workers=2, split_every=7, preset="paper")
+    row = _row(report, folder)
+    assert row["units"] == 5 and row["results"] == 29
+    assert len({u["worker"] for u in row["unit_rows"]}) == 2
+    lines = read_lines(tmp_path / "out" / "recordings" / f"{recording_id(folder)}.jsonl")
+    assert [line["frame"] for line in lines] == list(range(1, 30))
+    # The paper's rule judges each frame alone, so the cuts change nothing.
+    assert lines == expected_lines(frames, backend="numpy", preset="paper")
+
+
+def test_plan_cuts_at_stated_frames(fleet):
+    (recording,), _, _ = discover([fleet["other"]])  # 30 frames: results for frames 1..29
+    units = plan_units([recording], split_every=10)
+    assert [(u.start, u.stop) for u in units] == [(0, 10), (10, 20), (20, None)]
+    assert [u.expected_results for u in units] == [10, 10, 9]
+    assert [(u.start, u.stop) for u in plan_units([recording], split_every=29)] == [(0, None)]
+    with pytest.raises(ValueError, match="split_every"):
+        plan_units([recording], split_every=0)
+
+
+def test_cli_lists_failures_and_exits_1(fleet, tmp_path):
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00not a video" * 100)
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "bbme", "batch", fleet["other"], bad, tmp_path / "missing.avi",
+                           "--out-dir", out, "--backend", "numpy", "--workers", "1"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stderr
+    failed = [line for line in done.stderr.splitlines() if line.startswith("bbme: failed: ")]
+    assert len(failed) == 2 and "bad.mp4: cannot open video" in failed[0] and "missing.avi" in failed[1]
+    assert "Traceback" not in done.stderr
+    with open(out / "summary.csv", newline="") as table:
+        statuses = [(r["status"], bool(r["reason"])) for r in csv.DictReader(table)]
+    assert statuses == [("done", False), ("failed", True), ("failed", True)]
+    assert "1 processed, 0 skipped (complete before), 2 failed" in done.stdout
+    assert sorted(p.name for p in (out / "recordings").iterdir()) == [
+        f"{recording_id(fleet['other'])}.json", f"{recording_id(fleet['other'])}.jsonl"]
+
+
+def test_an_out_dir_holding_an_input_is_refused_before_any_work(fleet):
+    with pytest.raises(OutputError, match="holding the input"):
+        run_batch([fleet["other"]], fleet["root"], backend="numpy")
+    assert not (fleet["root"] / "recordings").exists()
+
+
+def test_a_folder_of_other_options_is_refused(tmp_path):
+    run_batch([], tmp_path / "out", backend="numpy", preset="default")
+    with pytest.raises(BatchError, match="preset: 'default' there, 'paper' here"):
+        run_batch([], tmp_path / "out", backend="numpy", preset="paper")
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"engine": "spark"}, "engine must be one of"),
+    ({"retries": -1}, "retries"),
+    ({"workers": 0}, "workers"),
+    ({"split_every": 0}, "split_every"),
+    ({"table": "xlsx"}, "table must be one of"),
+    ({"block_size": 0}, "block_size"),
+    ({"variant": "nope", "backend": "opencl"}, "variant must be one of"),
+])
+def test_bad_options_fail_before_any_work(tmp_path, options, message):
+    with pytest.raises((TypeError, ValueError), match=message):
+        run_batch([tmp_path / "absent.avi"], tmp_path / "out", **options)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_device_fault_fails_the_unit_for_a_retry_and_leaves_nothing(fleet, tmp_path, monkeypatch):
+    backend = get_backend("numpy")
+    real = backend.open_stream
+
+    def open_stream(*args, **kwargs):
+        stream = real(*args, **kwargs)
+        match, calls = stream.match, []
+
+        def failing():
+            calls.append(1)
+            if len(calls) == 3:  # after the warm-up's match and one frame
+                raise RuntimeError("injected launch failure")
+            return match()
+
+        stream.match = failing
+        return stream
+
+    monkeypatch.setattr(backend, "open_stream", open_stream)
+    (unit,) = plan_units(discover([fleet["other"]])[0])
+    (tmp_path / "units").mkdir()
+    with pytest.raises(DeviceFaultError) as caught:
+        process_unit(unit, options={}, backend="numpy", out_dir=tmp_path)
+    failure = classify(caught.value)
+    assert failure.retry and "injected launch failure" in str(failure)
+    assert list((tmp_path / "units").iterdir()) == []  # no partial, nothing looking complete
