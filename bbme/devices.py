@@ -63,6 +63,15 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _fastest_cpu(available: list[Device]) -> str:
+    """The CPU device ``backend="auto"`` takes (``AUTO_PREFERENCE["cpu"]``), else the reference."""
+    for family in AUTO_PREFERENCE["cpu"]:
+        for device in available:
+            if device.kind == "cpu" and device.family == family:
+                return device.name
+    return "numpy"
+
+
 def _check_devices(devices, available: list[Device]) -> list[str]:
     if isinstance(devices, str) or not hasattr(devices, "__iter__"):
         raise TypeError(f"devices must be a list of backend names, got {type(devices).__name__} {devices!r}")
@@ -107,7 +116,8 @@ def worker_devices(backend: str = "auto", *, workers: int | None = None, devices
     """
     if workers is not None:
         workers = check_int("workers", workers, minimum=1)
-    available = registry_devices() if available is None else available
+    from_registry = available is None
+    available = registry_devices() if from_registry else available
     note = None
     if devices is not None:
         chosen = _check_devices(devices, available)
@@ -117,8 +127,9 @@ def worker_devices(backend: str = "auto", *, workers: int | None = None, devices
         if backend == "auto":
             chosen = visible_gpus(available=available)
             if not chosen:
-                cpu, note = resolve("auto")
-                chosen = [cpu.name]
+                chosen = [_fastest_cpu(available)]
+                note = resolve("auto")[1] if from_registry else \
+                    f"bbme: backend='auto' found no GPU and runs on the CPU with {chosen[0]!r}"
         elif backend in FAMILIES:
             chosen = visible_gpus(backend, available=available) or [get_backend(backend).name]
         else:

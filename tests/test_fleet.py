@@ -203,3 +203,103 @@ def test_a_device_fault_fails_the_unit_for_a_retry_and_leaves_nothing(fleet, tmp
     failure = classify(caught.value)
     assert failure.retry and "injected launch failure" in str(failure)
     assert list((tmp_path / "units").iterdir()) == []  # no partial, nothing looking complete
+
+
+def test_discovery_of_lists_folders_and_their_problems(fleet, tmp_path):
+    mot = tmp_path / "MOT-01"
+    write_images(_mkdir(mot) / "img1", clip(6, seed=9))
+    (mot / "gt").mkdir()
+    (mot / "gt" / "gt.txt").write_text("1,1,10,10,20,40,1,1,1\n2,1,12,10,20,40,1,1,1\n")
+    (tmp_path / "empty").mkdir()
+    inner = tmp_path / "inner.txt"
+    inner.write_text(f"{fleet['walk']}\n")
+    listing = tmp_path / "all.list"
+    listing.write_text(f"MOT-01\n{fleet['other']}\n{fleet['other']}  # twice\nempty\ninner.txt\nnone.avi\n")
+    recordings, problems, notes = discover([listing, fleet["images"]])
+    assert [(r.kind, r.truth) for r in recordings] == [("mot", True), ("video", False), ("images", False)]
+    assert recordings[0].frames == str(mot / "img1") and recordings[0].frame_count == 6
+    assert recordings[1].frame_count == 30 and recordings[1].fps == 20.0
+    assert notes == [f"{fleet['other']} is named more than once; it is processed once"]
+    assert sorted(problems) == sorted([str(tmp_path / "empty"), str(inner), str(tmp_path / "none.avi")])
+    assert "a list may not name another list" in problems[str(inner)]
+    assert "not a recording" in problems[str(tmp_path / "empty")]
+
+
+def _mkdir(path):
+    path.mkdir()
+    return path
+
+
+def test_recording_ids_are_stable_and_never_shared(tmp_path):
+    a, b = _mkdir(tmp_path / "robot1") / "drive.mp4", _mkdir(tmp_path / "robot2") / "drive.mp4"
+    a.write_bytes(b"")
+    b.write_bytes(b"")
+    (tmp_path / "link.mp4").symlink_to(a)
+    assert recording_id(a) != recording_id(b)
+    assert recording_id(a).startswith("drive-") and recording_id(a) == recording_id(tmp_path / "link.mp4")
+
+
+def test_a_bag_is_a_recording(tmp_path):
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        from conftest import skip_unless_required
+        skip_unless_required("bags", "rosbags is not installed (pip install 'bbme[bags]')")
+    from test_bags import write_ros2_bag
+    frames = clip(8, seed=10)
+    bag = write_ros2_bag(tmp_path / "drive", frames)
+    report = run_batch([bag], tmp_path / "out", backend="numpy", workers=1)
+    assert report.processed == [recording_id(bag)] and report.rows[0]["kind"] == "bag"
+    lines = read_lines(tmp_path / "out" / "recordings" / f"{recording_id(bag)}.jsonl")
+    assert [line["frame"] for line in lines] == list(range(1, 8))
+    assert [line["obstacles"] for line in lines] == [e["obstacles"] for e in expected_lines(frames, backend="numpy")]
+    assert all(line["stamp_ns"] is not None for line in lines)
+
+
+def _jsonl_of(tmp_path, frames):
+    from bbme.records import frame_record
+    import bbme
+    detector = bbme.Detector(backend="numpy", maps=False, fps=10.0)
+    path = tmp_path / "r.jsonl"
+    with open(path, "w") as out:
+        for frame in frames:
+            result = detector.process(frame)
+            if result is not None:
+                out.write(json.dumps(frame_record(result, stamp_ns=result.frame_index * 100_000_000, seconds=0.01))
+                          + "\n")
+    return path
+
+
+def test_the_frames_table_in_csv_and_parquet(tmp_path):
+    from bbme.fleet.tables import FRAME_COLUMNS, frame_row, write_frames_table
+    lines = _jsonl_of(tmp_path, clip(40, seed=13, height=240, width=320))
+    rows = [frame_row("r-1", json.loads(line)) for line in lines.read_text().splitlines()]
+    assert any(r["obstacles"] for r in rows) and any(r["ttc_s"] is not None for r in rows)  # every column used
+    assert write_frames_table(tmp_path / "frames.csv", [("r-1", lines)], table="csv") == len(rows)
+    with open(tmp_path / "frames.csv", newline="") as table:
+        read = list(csv.DictReader(table))
+    assert tuple(read[0]) == FRAME_COLUMNS
+    assert [(int(r["frame"]), r["decision"], r["x0"]) for r in read] == [
+        (r["frame"], r["decision"], "" if r["x0"] is None else str(r["x0"])) for r in rows]
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        from conftest import skip_unless_required
+        skip_unless_required("parquet", "pyarrow is not installed (pip install 'bbme[parquet]')")
+    assert write_frames_table(tmp_path / "frames.parquet", [("r-1", lines)], table="parquet") == len(rows)
+    assert pq.read_table(tmp_path / "frames.parquet").to_pylist() == rows
+
+
+def test_parquet_without_pyarrow_says_what_to_install(monkeypatch):
+    import builtins
+    from bbme.fleet.tables import check_table_format
+    real_import = builtins.__import__
+
+    def no_arrow(name, *args, **kwargs):
+        if name.startswith("pyarrow"):
+            raise ImportError("No module named 'pyarrow'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_arrow)
+    with pytest.raises(OutputError, match=r"pip install 'bbme\[parquet\]'"):
+        check_table_format("parquet")
