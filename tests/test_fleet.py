@@ -25,16 +25,18 @@ from bbme.outputs import OutputError
 from fleet_helpers import (KillOnce, clip, decoded, expected_lines, partials, read_lines, write_images,
                            write_truth_beside, write_video)
 
+#: Large enough for the generated walkers to be found (at 160x120 nothing is).
+SIZE = {"height": 240, "width": 320}
 SCORED = ("recall", "precision", "false_alarm_rate", "steering_agreement", "changes_per_s", "delay_frames_mean")
 
 
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory):
     root = tmp_path_factory.mktemp("fleet")
-    walk = write_video(root / "walk.avi", clip(24, seed=1))
+    walk = write_video(root / "walk.avi", clip(24, seed=1, **SIZE))
     write_truth_beside(walk, 24)
-    images = write_images(root / "frames", clip(18, seed=2))
-    other = write_video(root / "other.avi", clip(30, seed=3))
+    images = write_images(root / "frames", clip(18, seed=2, **SIZE))
+    other = write_video(root / "other.avi", clip(30, seed=3, **SIZE))
     listing = root / "fleet.txt"
     listing.write_text("# the day's drives\nwalk.avi\nframes   # a folder of PNGs\n\nother.avi\n")
     return {"root": root, "walk": walk, "images": images, "other": other, "listing": listing}
@@ -51,9 +53,10 @@ def test_batch_writes_what_the_detector_says_and_a_rerun_skips_it(fleet, tmp_pat
     assert report.processed == ids and not report.failed and not report.skipped
     expected = {
         "walk": expected_lines(decoded(fleet["walk"]), fps=20.0, backend="numpy"),
-        "images": expected_lines(clip(18, seed=2), backend="numpy"),
+        "images": expected_lines(clip(18, seed=2, **SIZE), backend="numpy"),
         "other": expected_lines(decoded(fleet["other"]), fps=20.0, backend="numpy"),
     }
+    assert all(any(line["obstacles"] for line in lines) for lines in expected.values())
     for key, lines in expected.items():
         assert read_lines(out / "recordings" / f"{recording_id(fleet[key])}.jsonl") == lines, key
         assert _row(report, fleet[key])["results"] == len(lines)

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The multi-GPU pass of the fleet (docs/FLEET.md), on a machine with one or more NVIDIA GPUs and bbme's
+# dependencies importable (as for bench/gpu_run.sh; Ray is not needed):
+#
+#   bash bench/fleet_gpu.sh            (CUDA_VISIBLE_DEVICES limits the GPUs used, as for any CUDA program)
+#
+# Records the machine, runs the conformance suite on every backend usable there (every GPU included:
+# each warp:cuda:N and opencl:P:D is a parameter of its own), then bench/fleet.py's GPU figures:
+# `bbme batch`'s local engine over 1, 2 and all GPUs (one and two workers per GPU) and MultiDeviceBatch
+# over 1, 2 and all GPUs. Everything is written under $OUT (default ./gpu-out); commit fleet-gpu.md and
+# fleet-gpu.json as bench/results/DATE-CARDxCOUNT-fleet.{md,json}.
+set -uo pipefail
+OUT=${OUT:-gpu-out}
+mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1
+python3 -m pip install -q --no-deps --no-build-isolation -e . >"$OUT/install.log" 2>&1 \
+  || { cat "$OUT/install.log"; exit 1; }
+{
+  date -u
+  nvidia-smi --query-gpu=index,name,memory.total,driver_version --format=csv
+  echo "CUDA_VISIBLE_DEVICES=${CUDA_VISIBLE_DEVICES:-<unset>}"
+  python3 -c "import bbme; from bbme.devices import visible_gpus; print('backends:', bbme.backends()); print('GPUs used:', visible_gpus())"
+} 2>&1 | tee "$OUT/machine.txt"
+
+status=0
+python3 -m pytest -q -p no:cacheprovider tests/test_conformance.py tests/test_devices.py 2>&1 | tee "$OUT/conformance.txt"
+[ "${PIPESTATUS[0]}" = 0 ] || status=1
+python3 bench/fleet.py gpu --json "$OUT/fleet-gpu.json" --markdown "$OUT/fleet-gpu.md" 2>&1 | tee "$OUT/fleet.txt"
+[ "${PIPESTATUS[0]}" = 0 ] || status=1
+exit "$status"
