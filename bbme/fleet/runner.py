@@ -122,9 +122,13 @@ def process_unit(unit: Unit, *, options: dict, backend: str, out_dir, worker: st
     recording = unit.recording
     sequence, truth_error = _truth(unit)
     source = open_source(recording.frames, topic=recording.topic)
-    fps = source.fps or (sequence.fps if sequence is not None else None)
-    detector = Detector(backend=backend, maps=False, fps=fps, **options)
-    writer = LinesWriter(layout.unit_lines(unit))
+    try:
+        fps = sequence.fps if sequence is not None else source.fps  # as `bbme evaluate` times it
+        detector = Detector(backend=backend, maps=False, fps=fps, **options)
+        writer = LinesWriter(layout.unit_lines(unit))
+    except BaseException:
+        source.close()
+        raise
     records, detector_s, reported, width = [], 0.0, 0, 0
     path_width, margin = detector.path_width, detector.margin
     last_report = time.perf_counter()
