@@ -306,3 +306,27 @@ def test_parquet_without_pyarrow_says_what_to_install(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_arrow)
     with pytest.raises(OutputError, match=r"pip install 'bbme\[parquet\]'"):
         check_table_format("parquet")
+
+
+def test_ctrl_c_ends_the_workers_leaves_nothing_partial_and_a_rerun_completes(tmp_path):
+    import os
+    import signal
+    import time
+    paths = [write_video(tmp_path / f"drive{i}.avi", clip(200, seed=20 + i)) for i in range(2)]
+    out = tmp_path / "out"
+    command = subprocess.Popen([sys.executable, "-m", "bbme", "batch", *paths, "--out-dir", out, "--backend", "numpy",
+                                "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 120
+    while not partials(out) and time.monotonic() < deadline and command.poll() is None:
+        time.sleep(0.02)
+    os.killpg(command.pid, signal.SIGINT)  # as Ctrl-C reaches the command and its workers
+    stdout, stderr = command.communicate(timeout=120)
+    assert command.returncode == 130, stderr
+    assert "interrupted;" in stderr and "Traceback" not in stderr
+    assert not partials(out) and not list((out / "units").iterdir())
+    with open(out / "summary.csv", newline="") as table:
+        assert {r["status"] for r in csv.DictReader(table)} <= {"done", "interrupted"}
+    report = run_batch(paths, out, backend="numpy", workers=2)
+    assert sorted(report.processed + report.skipped) == sorted(recording_id(p) for p in paths)
+    assert not report.failed

@@ -54,7 +54,8 @@ class BatchReport:
     out_dir : Path
     rows : list of dict
         One summary row per recording, in input order: ``status`` ``"done"``
-        (with its numbers) or ``"failed"`` (with its ``reason``).
+        (with its numbers), ``"failed"`` (with its ``reason``), or
+        ``"interrupted"`` (the run was stopped before it was complete).
     processed, skipped : list of str
         Ids of the recordings done in this run, and of those complete from an earlier one.
     failed : list of dict
@@ -343,9 +344,10 @@ def _run(report, layout, recordings, problems, *, options, engine, backend, work
             continue
         reasons = [f"from frame {u.start}: {failures[u.id].reason}" if len(mine) > 1 else failures[u.id].reason
                    for u in mine if u.id in failures]
-        reason = "; ".join(reasons) or ("interrupted" if outcome.interrupted else "not run")
+        status = "failed" if reasons or not outcome.interrupted else "interrupted"
+        reason = "; ".join(reasons) or ("interrupted before it was complete" if outcome.interrupted else "not run")
         rows[recording.id] = {"recording": recording.id, "path": recording.path, "kind": recording.kind,
-                              "status": "failed", "reason": reason,
+                              "status": status, "reason": reason,
                               "attempts": max((outcome.attempts.get(u.id, 0) for u in mine), default=0)}
     rows.update(done_rows)
     remove_partials(layout)
