@@ -318,7 +318,7 @@ def test_ctrl_c_ends_the_workers_leaves_nothing_partial_and_a_rerun_completes(tm
                                 "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
-    while not partials(out) and time.monotonic() < deadline and command.poll() is None:
+    while not partials(out / "units") and time.monotonic() < deadline and command.poll() is None:  # workers busy
         time.sleep(0.02)
     os.killpg(command.pid, signal.SIGINT)  # as Ctrl-C reaches the command and its workers
     stdout, stderr = command.communicate(timeout=120)

@@ -242,6 +242,8 @@ def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", 
         ``engine="ray"`` without Ray, or with a cluster that cannot be reached.
     """
     started = time.perf_counter()
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise TypeError(f"out_dir must be a path, got {type(out_dir).__name__} {out_dir!r}")
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
     retries = check_int("retries", retries, minimum=0)
@@ -274,8 +276,6 @@ def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", 
     recordings, problems, notes = discover(inputs, topic=topic)
     for note in notes:
         say(note)
-    if not isinstance(out_dir, (str, os.PathLike)):
-        raise TypeError(f"out_dir must be a path, got {type(out_dir).__name__} {out_dir!r}")
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise OutputError(f"--out-dir {out_dir} is a file, not a folder")
     check_outputs({**{f"input {r.path}": r.path for r in recordings},
@@ -288,8 +288,8 @@ def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", 
              worker_list=worker_list, workers=workers, address=address, num_cpus=num_cpus,
              split_every=split_every, retries=retries, table=table, progress=progress, say=say,
              on_event=on_event)
-    report.elapsed_s = time.perf_counter() - started
-    report.files.append(write_json(layout.table("summary.json"), report.to_dict()))
+        report.elapsed_s = time.perf_counter() - started
+        report.files.append(write_json(layout.table("summary.json"), report.to_dict()))
     return report
 
 
