@@ -49,8 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--num-cpus", type=int, default=None, metavar="N",
                        help="CPUs of the local Ray cluster started when --address is not given (default: all)")
     group.add_argument("--devices", default=None, metavar="LIST",
-                       help="comma-separated backend names to put workers on (warp:cuda:0,warp:cuda:1); "
-                            "default: every visible GPU, else the CPU")
+                       help="local engine: comma-separated backend names to put workers on "
+                            "(warp:cuda:0,warp:cuda:1); default: every visible GPU, else the CPU")
     group.add_argument("--workers", type=int, default=None, metavar="N",
                        help="worker count, spread over the devices (default: one per GPU, else one per usable core)")
     group.add_argument("--split-every", type=int, default=None, metavar="N",
