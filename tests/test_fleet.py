@@ -174,6 +174,7 @@ def test_a_folder_of_other_options_is_refused(tmp_path):
     ({"table": "xlsx"}, "table must be one of"),
     ({"block_size": 0}, "block_size"),
     ({"variant": "nope", "backend": "opencl"}, "variant must be one of"),
+    ({"engine": "ray", "devices": ["numpy"]}, "devices applies to the local engine"),
 ])
 def test_bad_options_fail_before_any_work(tmp_path, options, message):
     with pytest.raises((TypeError, ValueError), match=message):

@@ -261,6 +261,9 @@ def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", 
         if log is not None:
             log(message)
 
+    if engine == "ray" and devices is not None:
+        raise ValueError("devices applies to the local engine; on a Ray cluster the actors get their GPUs from Ray "
+                         f"(workers= sets how many), got devices={devices!r}")
     if engine == "ray":
         from .ray_engine import import_ray
         import_ray()
