@@ -85,8 +85,23 @@ def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
                     disable_numparse=True)
 
 
+def _argument(name: str, value) -> str:
+    """One ``bbme.Detector`` argument; a preset given as its fields reads as what it changes in its base."""
+    if name == "preset" and isinstance(value, dict):
+        from ..presets import PRESETS
+
+        def changes(base):
+            return [f"{k}={v!r}" for k, v in value.items()
+                    if k not in ("name", "description") and getattr(base, k) != v]
+
+        base = min(PRESETS.values(), key=lambda preset: len(changes(preset)))
+        changed = ", ".join(changes(base))
+        return f"preset={base.name!r} with {changed}" if changed else f"preset={base.name!r}"
+    return f"{name}={value!r}"
+
+
 def _configurations(evaluation) -> str:
-    rows = [[name, c["description"], ", ".join(f"{k}={v!r}" for k, v in c["detector"].items()) or "(none)",
+    rows = [[name, c["description"], ", ".join(_argument(k, v) for k, v in c["detector"].items()) or "(none)",
              ", ".join(sorted({f"{r.backend} ({r.variant})" for r in evaluation.runs if r.configuration == name}))]
             for name, c in evaluation.configurations.items()]
     return tabulate(rows, headers=["configuration", "what", "bbme.Detector arguments", "ran on"],
