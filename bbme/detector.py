@@ -10,7 +10,8 @@ import numpy as np
 from .backends import resolve, warn_fallback
 from .backends.fallback import check_fallback, open_guarded_stream
 from .exclusive import ExclusiveUse
-from .params import Geometry, Params, check_frame, check_grey, check_int
+from .frames import Frames, as_frames
+from .params import Geometry, Params, check_grey, check_int
 from .presets import DEFAULT_PRESET, resolve_preset
 from .result import Result, StepOutputs
 from .stages.frame import HostStages
@@ -42,9 +43,11 @@ class _StreamingBase:
         self._backend, note = resolve(backend)
         self._variant = self._backend.resolve_variant(variant)
         warn_fallback(note, stacklevel=4)
+        self._frames_backend = self._backend  # the backend that says which frames it reads (not a fallback's)
         self._stream = None
         self._geometry: Geometry | None = None
-        self._index = 0
+        self._index = 0  # frames given (processed or submitted)
+        self._collected = 0  # frames whose results came back
 
     @property
     def backend(self) -> str:
@@ -69,8 +72,19 @@ class _StreamingBase:
         """Bytes held per the whole stream state: ``{"device": ..., "host": ...}``."""
         return self._stream.memory() if self._stream is not None else {"device": 0, "host": 0}
 
+    @property
+    def pending(self) -> int:
+        """Frames submitted (:meth:`submit`) whose results :meth:`collect` has not yet returned."""
+        return self._index - self._collected
+
+    #: At most this many frames may be submitted and not yet collected.
+    max_pending = 2
+
     def reset(self) -> None:
-        """Start a new stream: forget the previous frame, the frame size and the tracks."""
+        """Start a new stream: forget the previous frame, the frame size and the tracks.
+
+        Frames submitted and not yet collected are discarded with the stream.
+        """
         with self._in_use:
             if self._stream is not None:
                 self._stream.close()
@@ -78,6 +92,22 @@ class _StreamingBase:
             self._stages = None
             self._geometry = None
             self._index = 0
+            self._collected = 0
+
+    def _accept(self, value, name: str, batch: int | None):
+        """``value`` checked and in the form streams take (a host array, or Frames), with its geometry.
+
+        Every check runs before any device work: kind and dtype
+        (:func:`bbme.frames.as_frames`), whether the backend reads it where it
+        is, and the stream's shape.
+        """
+        frames = self._frames_backend.accept_frames(as_frames(value, name=name, batch=batch), name, batch=batch)
+        frame_shape = frames.shape if batch is None else frames.shape[1:]
+        geometry = self._check_shape(frame_shape, name if batch is None else f"{name}[i]")
+        if batch is None:
+            frames = frames.batched()
+        # Host values take the streams' array path; device frames go as Frames.
+        return (frames.host if frames.location == "host" else frames), geometry
 
     def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
         if self._geometry is None:
@@ -89,27 +119,57 @@ class _StreamingBase:
             )
         return self._geometry
 
-    def _run(self, frames: np.ndarray, geometry: Geometry) -> list[StepOutputs] | None:
+    def _open(self, geometry: Geometry) -> None:
+        if self._stream is None:
+            self._stream = open_guarded_stream(self._backend, geometry, variant=self._variant,
+                                               batch=self._batch, fallback=self.fallback,
+                                               confidence=self.preset.confidence)
+            self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
+                                      path_width=self.path_width, margin=self.margin)
+            self._geometry = geometry
+
+    def _run(self, frames: np.ndarray | Frames, geometry: Geometry) -> list[StepOutputs] | None:
         with self._in_use:
-            if self._stream is None:
-                self._stream = open_guarded_stream(self._backend, geometry, variant=self._variant,
-                                                   batch=self._batch, fallback=self.fallback,
-                                                   confidence=self.preset.confidence)
-                self._stages = HostStages(self.preset, self.params, geometry, streams=self._batch, fps=self.fps,
-                                          path_width=self.path_width, margin=self.margin)
-                self._geometry = geometry
+            if self.pending:
+                raise RuntimeError(f"process() with {self.pending} frame(s) submitted and not yet collected: "
+                                   f"collect() them first")
+            self._open(geometry)
             try:
                 outputs = self._stream.run(frames, maps=self.maps)
             finally:  # after a fallback, the CPU backend computes (and names) the results
                 self._backend, self._variant = self._stream.backend, self._stream.variant
             self._index += 1
+            self._collected += 1
             return outputs
 
-    def _result(self, out: StepOutputs, stream: int = 0) -> Result:
+    def _submit(self, frames: np.ndarray | Frames, geometry: Geometry) -> None:
+        with self._in_use:
+            if self.pending >= self.max_pending:
+                raise RuntimeError(f"submit() with {self.pending} frames submitted and not yet collected (at most "
+                                   f"{self.max_pending}): collect() one first")
+            self._open(geometry)
+            try:
+                self._stream.submit(frames, maps=self.maps)
+            finally:
+                self._backend, self._variant = self._stream.backend, self._stream.variant
+            self._index += 1
+
+    def _collect(self) -> tuple[list[StepOutputs] | None, int]:
+        with self._in_use:
+            if not self.pending:
+                raise RuntimeError("collect() without a frame submitted and not yet collected: submit() one first")
+            try:
+                outputs = self._stream.collect()
+            finally:
+                self._backend, self._variant = self._stream.backend, self._stream.variant
+            self._collected += 1
+            return outputs, self._collected - 1
+
+    def _result(self, out: StepOutputs, stream: int, frame_index: int) -> Result:
         found = self._stages(out, stream)
         maps = self.maps
         return Result(
-            frame_index=self._index - 1, histogram=out.histogram, threshold=int(out.threshold),
+            frame_index=frame_index, histogram=out.histogram, threshold=int(out.threshold),
             projection=found.projection, obstacles=found.obstacles, backend=self.backend, variant=self.variant,
             frame_shape=self._geometry.frame_shape, motion=out.motion if maps else None,
             cost=out.cost if maps else None, mask=found.mask if maps else None,
@@ -180,14 +240,18 @@ class Detector(_StreamingBase):
                          maps=maps, batch=1, fps=fps, path_width=path_width, margin=margin,
                          fallback=fallback)
 
-    def process(self, frame: np.ndarray) -> Result | None:
+    def process(self, frame) -> Result | None:
         """Process the next frame.
 
         Parameters
         ----------
         frame : (H, W) or (H, W, 3) uint8
             Grey, or BGR in OpenCV's channel order. Every frame of a stream
-            has the shape of the first.
+            has the shape of the first. A NumPy array, a host array that
+            speaks DLPack (a PyTorch CPU tensor, a Warp CPU array), or a
+            device array the backend reads in place: a CUDA array on a Warp
+            CUDA backend, a ``pyopencl.array.Array`` of the backend's context
+            on an OpenCL backend (see :mod:`bbme.frames` and docs/FRAMES.md).
 
         Returns
         -------
@@ -196,10 +260,55 @@ class Detector(_StreamingBase):
             be compared with. A rejected frame raises before any device work
             and leaves the stream as it was.
         """
-        frame = check_frame(frame)
-        geometry = self._check_shape(frame.shape, "frame")
-        outputs = self._run(frame[None], geometry)
-        return None if outputs is None else self._result(outputs[0])
+        frames, geometry = self._accept(frame, "frame", None)
+        outputs = self._run(frames, geometry)
+        return None if outputs is None else self._result(outputs[0], 0, self._collected - 1)
+
+    def submit(self, frame) -> None:
+        """Queue the next frame and return; :meth:`collect` returns its result later.
+
+        On a GPU backend the frame's upload and kernels are queued and the
+        call returns without waiting for them, so the next frame's upload
+        overlaps this frame's kernels; elsewhere the frame is processed now.
+        Results are those :meth:`process` gives, frame for frame. At most
+        :attr:`max_pending` frames may wait to be collected; the frame (its
+        values, or a device array's contents) may be reused once ``submit``
+        returns, except a DLPack CUDA tensor without a stream of its own,
+        which must stay unchanged until its result is collected.
+
+        Parameters
+        ----------
+        frame : as for :meth:`process`
+
+        Raises
+        ------
+        RuntimeError
+            When :attr:`max_pending` frames are already waiting.
+        """
+        frames, geometry = self._accept(frame, "frame", None)
+        self._submit(frames, geometry)
+
+    def collect(self) -> Result | None:
+        """The result of the oldest frame submitted and not yet collected (``None`` for a stream's first frame).
+
+        Waits for the device. Raises ``RuntimeError`` when nothing is waiting.
+        """
+        outputs, index = self._collect()
+        return None if outputs is None else self._result(outputs[0], 0, index)
+
+    def pipelined(self, frames):
+        """Process an iterable of frames with one frame in flight: yields ``process``'s result of each, in order.
+
+        Each result comes once the next frame has been submitted (or the
+        frames have ended), so the host's work on one frame's result overlaps
+        the device's work on the next frame.
+        """
+        for frame in frames:
+            self.submit(frame)
+            if self.pending >= self.max_pending:
+                yield self.collect()
+        while self.pending:
+            yield self.collect()
 
 
 class BatchDetector(_StreamingBase):
@@ -224,29 +333,34 @@ class BatchDetector(_StreamingBase):
     def streams(self) -> int:
         return self._batch
 
-    def process(self, frames: np.ndarray) -> list[Result] | None:
+    def process(self, frames) -> list[Result] | None:
         """Process one frame per stream.
 
         Parameters
         ----------
         frames : (streams, H, W) or (streams, H, W, 3) uint8
+            Any kind of array :meth:`Detector.process` takes.
 
         Returns
         -------
         list of Result (one per stream), or None for the first frames.
         """
-        if not isinstance(frames, np.ndarray):
-            raise TypeError(f"frames must be a numpy.ndarray of uint8, got {type(frames).__name__}")
-        if frames.ndim not in (3, 4) or frames.shape[0] != self._batch:
-            raise ValueError(
-                f"frames must have shape (streams={self._batch}, H, W) or ({self._batch}, H, W, 3), "
-                f"got {frames.shape}"
-            )
-        check_frame(frames[0], "frames[i]")
-        frames = np.ascontiguousarray(frames)
-        geometry = self._check_shape(frames.shape[1:], "frames[i]")
+        frames, geometry = self._accept(frames, "frames", self._batch)
         outputs = self._run(frames, geometry)
-        return None if outputs is None else [self._result(o, i) for i, o in enumerate(outputs)]
+        return None if outputs is None else self._results(outputs, self._collected - 1)
+
+    def submit(self, frames) -> None:
+        """Queue one frame per stream (see :meth:`Detector.submit`)."""
+        frames, geometry = self._accept(frames, "frames", self._batch)
+        self._submit(frames, geometry)
+
+    def collect(self) -> list[Result] | None:
+        """The results of the oldest frames submitted and not yet collected (see :meth:`Detector.collect`)."""
+        outputs, index = self._collect()
+        return None if outputs is None else self._results(outputs, index)
+
+    def _results(self, outputs: list[StepOutputs], index: int) -> list[Result]:
+        return [self._result(o, i, index) for i, o in enumerate(outputs)]
 
 
 def block_match(prev: np.ndarray, cur: np.ndarray, *, block_size: int, search_range: int,

@@ -9,7 +9,14 @@ that each can be timed alone::
     upload -> preprocess -> match -> reduce -> download -> advance
 
 Steps may be asynchronous on the device; ``download`` and ``synchronize``
-wait for them. A backend family (``warp``, ``opencl``) has *variants*: stream
+wait for them. :meth:`Stream.submit` and :meth:`Stream.collect` split a frame
+into what is queued and what is waited for, so that a stream can take the
+next frame while the device works on the last (``Detector.submit``); a
+stream that cannot overlap them computes at ``submit``.
+
+Frames reach a stream as :class:`bbme.frames.Frames` (:meth:`Stream.upload_frames`)
+after the backend has accepted them (:meth:`Backend.accept_frames`): host
+frames everywhere, device frames where the backend reads them in place. A backend family (``warp``, ``opencl``) has *variants*: stream
 classes that differ in their kernels, each listed in the family's
 ``VARIANTS`` table by name, so adding a variant is one file and one line.
 """
@@ -18,10 +25,12 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
+from collections import deque
 from typing import ClassVar, Mapping
 
 import numpy as np
 
+from ..frames import Frames, frames_to_host
 from ..params import Geometry
 from ..result import StepOutputs
 
@@ -67,6 +76,7 @@ class Stream(ABC):
         self.batch = batch
         self.confidence = bool(confidence)
         self.primed = False  # True once a previous frame is on the device
+        self._pending: deque = deque()  # what submit() queued and collect() has not returned
 
     # -- steps -------------------------------------------------------------
     @abstractmethod
@@ -96,6 +106,16 @@ class Stream(ABC):
     def advance(self) -> None:
         """Make the current processed frame the previous one (no copy where avoidable)."""
 
+    def upload_frames(self, frames: Frames) -> None:
+        """Upload classified frames (batch-leading, see :meth:`Frames.batched`).
+
+        This default uploads host values with :meth:`upload`, and frames
+        elsewhere through a copy to the host: a stream meets those only as
+        the CPU stream of a fallback, since detectors refuse device frames
+        up front for backends that cannot read them.
+        """
+        self.upload(frames.host if frames.location == "host" else frames_to_host(frames))
+
     def synchronize(self) -> None:
         """Wait for all queued device work."""
 
@@ -124,9 +144,15 @@ class Stream(ABC):
         """Release device resources early (they are also released when collected)."""
 
     # -- the pipeline ------------------------------------------------------
-    def run(self, frames: np.ndarray, *, maps: bool = True) -> list[StepOutputs] | None:
-        """Process one frame per stream; ``None`` for the very first (no previous frame)."""
-        self.upload(frames)
+    def run(self, frames: np.ndarray | Frames, *, maps: bool = True) -> list[StepOutputs] | None:
+        """Process one frame per stream; ``None`` for the very first (no previous frame).
+
+        ``frames`` is a (batch, H, W[, 3]) uint8 array, or :class:`~bbme.frames.Frames`.
+        """
+        if isinstance(frames, Frames):
+            self.upload_frames(frames)
+        else:
+            self.upload(frames)
         self.preprocess()
         if not self.primed:
             self.advance()
@@ -139,9 +165,34 @@ class Stream(ABC):
         self.advance()
         return outputs
 
+    #: Frames that may be submitted and not yet collected: streams that overlap frames
+    #: double-buffer their transfers, so the detectors keep at most this many in flight.
+    MAX_PENDING: ClassVar[int] = 2
+
+    def submit(self, frames: np.ndarray | Frames, *, maps: bool = True) -> None:
+        """Queue one frame per stream; :meth:`collect` returns its outputs, frames in order.
+
+        This default computes them now (:meth:`run`); streams that overlap a
+        frame's transfers with the previous frame's work override both.
+        """
+        self._pending.append(self.run(frames, maps=maps))
+
+    def collect(self) -> list[StepOutputs] | None:
+        """The outputs of the oldest frame submitted and not yet collected (``None`` for the very first),
+        waiting for the device."""
+        if not self._pending:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        return self._pending.popleft()
+
+    @property
+    def pending(self) -> int:
+        """Frames submitted and not yet collected."""
+        return len(self._pending)
+
     def reset(self) -> None:
         """Forget the previous frame: the next frame starts a new stream."""
         self.primed = False
+        self._pending.clear()
 
 
 class Backend(ABC):
@@ -161,6 +212,22 @@ class Backend(ABC):
         self.name = name
         self.kind = kind  # "cpu" or "gpu"
         self.description = description
+
+    def accept_frames(self, frames: Frames, name: str, *, batch: int | None = None) -> Frames:
+        """``frames`` as this backend reads them, or ``TypeError``/``ValueError`` before any device work.
+
+        ``batch`` is the number of streams of a batch (``None``: one frame),
+        for checks that need the frames' shape. This default reads host
+        memory only; families that read device arrays in place override it.
+        """
+        if frames.location != "host":
+            raise TypeError(self.refusal(frames, name, "reads frames from host memory only"))
+        return frames
+
+    def refusal(self, frames: Frames, name: str, why: str) -> str:
+        """The message refusing ``frames``: what the backend reads, and what it got."""
+        return (f"backend {self.name!r} {why}; {name} is {frames.describe()}: copy it to the host "
+                f"first, or use a backend on its device (bbme.backends())")
 
     @classmethod
     @abstractmethod

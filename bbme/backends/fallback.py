@@ -18,14 +18,25 @@ a copy raises, the context is lost. The detectors open their streams through
 
 ``TypeError`` and ``ValueError`` are not device faults (they mean a bad
 input, rejected before any device work) and pass through unchanged.
+
+Frames submitted and not yet collected (:meth:`GuardedStream.submit`) are
+kept on the host too, with a CPU fallback: a fault while they are in flight
+reruns them on the CPU stream, in order, from the last frame collected, so
+that each frame's results still come once.
+
+Device frames (CUDA or pyopencl arrays) are copied to the host for this,
+each frame, only where ``fallback="cpu"`` is asked for; after a fallback the
+CPU stream reads every later device frame through a host copy.
 """
 
 from __future__ import annotations
 
 import warnings
+from collections import deque
 
 import numpy as np
 
+from ..frames import Frames, frames_to_host
 from . import AUTO_PREFERENCE, backends, get_backend
 from .base import Backend, Stream
 
@@ -103,7 +114,9 @@ class GuardedStream:
         self.fallback = check_fallback(fallback)
         self._options = options
         self.frames_run = 0  # frames given to the stream so far (the next frame's index)
-        self._previous: np.ndarray | None = None  # the last frames run, kept only for a fallback
+        self.frames_collected = 0  # frames whose outputs came back (by run or collect)
+        self._previous: np.ndarray | None = None  # the last frames run or collected, kept only for a fallback
+        self._in_flight: deque[tuple[np.ndarray, bool]] = deque()  # submitted, not collected: (frames, maps)
         self._fault: DeviceFaultError | None = None
         self._stream: Stream | None = None
         try:
@@ -116,33 +129,81 @@ class GuardedStream:
                 raise fault from exc
             self._take_over(fault)
 
-    def run(self, frames: np.ndarray, *, maps: bool = True):
-        """:meth:`Stream.run`, with device faults handled as the module docstring says."""
+    def _raise_if_stopped(self) -> None:
         if self._fault is not None:
             fault = self._fault
             raise DeviceFaultError(fault.backend, fault.variant, fault.frame, fault.cause,
                                    note="; the stream stopped there: call reset() to start a new one")
+
+    def run(self, frames: np.ndarray | Frames, *, maps: bool = True):
+        """:meth:`Stream.run`, with device faults handled as the module docstring says."""
+        self._raise_if_stopped()
         try:
             outputs = self._stream.run(frames, maps=maps)
         except _INPUT_ERRORS:
             raise
         except Exception as exc:
-            fault = DeviceFaultError(self.backend.name, self.variant, self.frames_run, exc)
-            if self.fallback is None:
-                self._fault = fault
-                raise fault from exc
-            self._take_over(fault)
+            self._take_over(self._fault_of(exc, self.frames_run))
             outputs = self._stream.run(frames, maps=maps)
         if self.fallback is not None:
-            self._keep(frames)
+            self._previous = self._host_copy(frames, self._previous)
         self.frames_run += 1
+        self.frames_collected += 1
         return outputs
 
-    def _keep(self, frames: np.ndarray) -> None:
+    def submit(self, frames: np.ndarray | Frames, *, maps: bool = True) -> None:
+        """:meth:`Stream.submit`, with device faults handled as the module docstring says."""
+        self._raise_if_stopped()
+        try:
+            self._stream.submit(frames, maps=maps)
+        except _INPUT_ERRORS:
+            raise
+        except Exception as exc:
+            self._take_over(self._fault_of(exc, self.frames_run))
+            self._stream.submit(frames, maps=maps)
+        if self.fallback is not None:
+            self._in_flight.append((self._host_copy(frames, None), maps))
+        self.frames_run += 1
+
+    def collect(self):
+        """:meth:`Stream.collect`, with device faults handled as the module docstring says."""
+        if not self.pending:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        self._raise_if_stopped()
+        try:
+            outputs = self._stream.collect()
+        except _INPUT_ERRORS:
+            raise
+        except Exception as exc:
+            self._take_over(self._fault_of(exc, self.frames_collected))
+            outputs = self._stream.collect()
+        if self.fallback is not None:
+            self._previous = self._in_flight.popleft()[0]
+        self.frames_collected += 1
+        return outputs
+
+    @property
+    def pending(self) -> int:
+        """Frames submitted and not yet collected."""
+        return self.frames_run - self.frames_collected
+
+    def _fault_of(self, exc: Exception, frame: int) -> DeviceFaultError:
+        """The fault of ``exc`` on ``frame``; raised at once (and kept) without a fallback."""
+        fault = DeviceFaultError(self.backend.name, self.variant, frame, exc)
+        if self.fallback is None:
+            self._fault = fault
+            raise fault from exc
+        return fault
+
+    @staticmethod
+    def _host_copy(frames, into: np.ndarray | None) -> np.ndarray:
         # Copied: a camera or decoder may reuse the caller's buffer for the next frame.
-        if self._previous is None or self._previous.shape != frames.shape:
-            self._previous = np.empty_like(frames)
-        np.copyto(self._previous, frames)
+        values = (frames.host if frames.location == "host" else frames_to_host(frames)) \
+            if isinstance(frames, Frames) else frames
+        if into is None or into.shape != values.shape:
+            into = np.empty_like(values)
+        np.copyto(into, values)
+        return into
 
     def _take_over(self, fault: DeviceFaultError) -> None:
         """Drop the failed stream; continue on a CPU backend primed with the previous frame."""
@@ -153,11 +214,13 @@ class GuardedStream:
                 stream = backend.open_stream(self.geometry, variant=None, batch=self.batch, **self._options)
                 if self._previous is not None:
                     stream.run(self._previous, maps=False)  # primes: returns None
+                for frames, maps in self._in_flight:  # rerun what was in flight, in order
+                    stream.submit(frames, maps=maps)
             except Exception as exc:  # try the next; the NumPy reference comes last
                 errors.append(f"{backend.name}: {type(exc).__name__}: {exc}")
                 continue
             self.backend, self.variant, self._stream = backend, stream.variant, stream
-            since = fault.frame - 1 if self._previous is not None else fault.frame
+            since = self.frames_collected - 1 if self._previous is not None else self.frames_collected
             skipped = f" ({'; '.join(errors)})" if errors else ""
             warnings.warn(f"bbme: {fault}; continuing on {backend.name!r} (variant {stream.variant!r}) "
                           f"from frame {since}{skipped}", RuntimeWarning, stacklevel=5)

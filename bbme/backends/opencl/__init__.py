@@ -127,6 +127,18 @@ class OpenCLBackend(Backend):
     def default_variant(self) -> str:
         return self.DEFAULT_VARIANT[self.kind]
 
+    def accept_frames(self, frames, name, *, batch=None):
+        """Host frames, and ``pyopencl.array.Array`` frames of this backend's context (``backend.context``)."""
+        if frames.location == "host":
+            return frames
+        if frames.location != "opencl":
+            raise TypeError(self.refusal(frames, name, "reads host frames and pyopencl arrays of its own context "
+                                                       "(OpenCL cannot read CUDA arrays)"))
+        if frames.source.context.int_ptr != self.context.int_ptr:
+            raise ValueError(f"{name} is {frames.describe()} of another OpenCL context; backend {self.name!r} reads "
+                             f"pyopencl arrays of its own context: bbme.backends.get_backend({self.name!r}).context")
+        return frames
+
     @classmethod
     def probe(cls):
         try:

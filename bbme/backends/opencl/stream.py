@@ -33,9 +33,11 @@ from typing import ClassVar
 import numpy as np
 import pyopencl as cl
 
+from ...frames import Frames
 from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
+from .transfer import OverlappedCopies, copy_array
 
 __all__ = ["OpenCLStream", "build_program", "kernel_source", "round_up", "fit_local_size", "key_format"]
 
@@ -158,6 +160,8 @@ class OpenCLStream(Stream):
         self._closed = False
         self._buffers: list[cl.Buffer] = []
         self._pending_upload = None
+        self._submitting = False
+        self._overlapped: OverlappedCopies | None = None  # made by the first submit()
         self._preloaded = None
         self._preloaded_sets = 0
         self._slot = 0  # the processed buffer that receives the current frame
@@ -303,8 +307,23 @@ class OpenCLStream(Stream):
         if frames.shape != expected:
             raise ValueError(f"frames must have shape {expected}, got {frames.shape}")
         frames = np.ascontiguousarray(frames)
+        if self._overlapping:
+            self._overlapped.upload(frames)
+            return
         cl.enqueue_copy(self.queue, self.frames_buffer, frames, is_blocking=False)
         self._pending_upload = frames  # the host array must outlive the asynchronous copy
+
+    def upload_frames(self, frames: Frames) -> None:
+        """Host frames through :meth:`upload`; a pyopencl array copied on the device (:func:`copy_array`)."""
+        self._check_open()
+        if frames.location != "opencl":
+            super().upload_frames(frames)
+            return
+        expected = (self.batch,) + self.geometry.frame_shape
+        if frames.shape != expected:
+            raise ValueError(f"frames must have shape {expected}, got {frames.shape}")
+        copy_array(self.queue, self.frames_buffer, frames)
+        self._pending_upload = frames.source  # referenced until the copy has run
 
     @property
     def resident_preload(self) -> bool:
@@ -355,6 +374,11 @@ class OpenCLStream(Stream):
         if fields:
             cl.enqueue_copy(self.queue, host["maps"], self.maps, is_blocking=False)
         self.synchronize()
+        return self._outputs(host, maps)
+
+    def _outputs(self, host: dict[str, np.ndarray], maps: bool) -> list[StepOutputs]:
+        """One StepOutputs per stream, copied out of the host arrays ``small`` and ``maps``."""
+        fields = maps or self.confidence
         g = self.geometry
         bins, w = g.bins, g.grid_width
         outputs = []
@@ -380,6 +404,52 @@ class OpenCLStream(Stream):
             outputs.append(out)
         return outputs
 
+    # -- overlapping frames --------------------------------------------------------------
+    @property
+    def _overlapping(self) -> bool:
+        return self._overlapped is not None and self._submitting
+
+    def submit(self, frames, *, maps=True):
+        """Queue the frame's write (on the upload queue), its kernels and its results' read, and return.
+
+        The write of a frame waits only for the previous frame's preprocessing,
+        so on a GPU it overlaps the previous frame's search
+        (:class:`~bbme.backends.opencl.transfer.OverlappedCopies`).
+        """
+        self._check_open()
+        if self._overlapped is None:
+            self._overlapped = OverlappedCopies(self)
+        self._submitting = True
+        try:
+            if isinstance(frames, Frames):
+                self.upload_frames(frames)
+            else:
+                self.upload(frames)
+            self.preprocess()
+            self._overlapped.input_consumed()
+            if not self.primed:
+                self.advance()
+                self.primed = True
+                self._pending.append(None)
+                return
+            self.match()
+            self.reduce()
+            ticket = (maps, *self._overlapped.start_download(with_maps=maps or self.confidence))
+            self.advance()
+            self._pending.append(ticket)
+        finally:
+            self._submitting = False
+
+    def collect(self):
+        self._check_open()
+        if not self._pending:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        ticket = self._pending.popleft()
+        if ticket is None:
+            return None
+        maps, slot, events = ticket
+        return self._outputs(self._overlapped.finish_download(slot, events), maps)
+
     def advance(self):
         self._check_open()
         self._slot = 1 - self._slot
@@ -392,15 +462,19 @@ class OpenCLStream(Stream):
     def memory(self):
         if self._closed:
             return {"device": 0, "host": 0}
+        overlapped = self._overlapped.nbytes if self._overlapped is not None else 0
         return {
             "device": sum(buffer.size for buffer in self._buffers),
-            "host": sum(array.nbytes for array in self._host.values()),
+            "host": sum(array.nbytes for array in self._host.values()) + overlapped,
         }
 
     def close(self):
         if self._closed:
             return
         self.queue.finish()
+        if self._overlapped is not None:
+            self._overlapped.close()
+            self._overlapped = None
         self._preprocess = self._texture = self._match = self._reduce = []  # the kernels hold the buffers
         for buffer in self._buffers:
             buffer.release()

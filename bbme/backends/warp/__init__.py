@@ -178,6 +178,18 @@ class WarpBackend(Backend):
             kind = "cpu"
         return cls(name, kind=kind, description=description, device=device)
 
+    def accept_frames(self, frames, name, *, batch=None):
+        """Host frames, and on a CUDA device CUDA arrays of that device (:mod:`bbme.backends.warp.cuda_frames`)."""
+        if frames.location == "host":
+            return frames
+        if frames.location != "cuda" or not self.device.is_cuda:
+            reads = "reads host frames and CUDA arrays of its device" if self.device.is_cuda else \
+                "runs on the CPU and reads frames from host memory only"
+            raise TypeError(self.refusal(frames, name, reads))
+        from .cuda_frames import accept_cuda_frames
+
+        return accept_cuda_frames(self, frames, name, batch=batch)
+
     def variants(self) -> list[str]:
         if self.kind == "gpu":
             return [v for v in self.VARIANTS if v not in self.CPU_ONLY]

@@ -13,12 +13,16 @@ several threads never share Warp's process-wide state.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
+from ...frames import Frames
 from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
 from .device_lock import device_lock
+from .transfer import CudaTransfers
 
 # Planes of the maps array, as the kernels write them; a confidence stream has the last two too.
 MOTION, COST, MASK, IMAGE, SECOND, TEXTURE = range(6)
@@ -39,8 +43,11 @@ class WarpStream(Stream):
     variant's confidence search kernel and the texture kernel, launched with
     the preprocessing; its maps come back every frame, in the same one copy.
 
-    On CUDA the input goes through a pinned host staging buffer and results
-    come back into pinned host mirrors of ``summary`` and ``maps``.
+    On CUDA the copies are :class:`~bbme.backends.warp.transfer.CudaTransfers`'
+    (double-buffered pinned staging, an upload stream of the stream's own,
+    pinned result mirrors), device frames are copied on the device, and
+    :meth:`submit` queues a frame without waiting for the previous one's
+    results.
     """
 
     #: Threads per CUDA thread block of the two reduction passes (the CPU runs one lane per block).
@@ -81,18 +88,17 @@ class WarpStream(Stream):
         self._summary = self._device_array("summary", (batch, summary_len), wp.int32)
 
         if self.is_cuda:
-            self._staging = self._host_array("staging", self._frames_shape, wp.uint8)
-            self._summary_host = self._host_array("summary", (batch, summary_len), wp.int32)
-            self._maps_host = self._host_array("maps", maps_shape, wp.int32)
-            self._stream = wp.get_stream(dev)
-            self._staged = wp.Event(dev)  # recorded after each upload's copy out of the staging buffer
-            self._staged_pending = False
-            self._input_view = self._staging.numpy()
+            self._transfers = CudaTransfers(dev, frames_shape=self._frames_shape, summary_shape=(batch, summary_len),
+                                            maps_shape=maps_shape, host_array=self._host_array,
+                                            device_array=self._device_array, lock=self._lock)
+            self._stream = self._transfers.compute
+            self._input_view = None
         else:
-            self._summary_host, self._maps_host = self._summary, self._maps
+            self._transfers = None
+            self._summary_view = self._summary.numpy()
+            self._maps_view = self._maps.numpy()
             self._input_view = self._frames.numpy()
-        self._summary_view = self._summary_host.numpy()
-        self._maps_view = self._maps_host.numpy()
+        self._kept = deque()  # device frames whose copies may still be queued, one per pending frame
 
         self._rows_kernel = warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(g.bins))
         self._columns_kernel = warp_reduce.reduce_columns_kernel()
@@ -173,16 +179,21 @@ class WarpStream(Stream):
             raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
         frames = frames.reshape(self._frames_shape)
         if self.is_cuda:
-            if self._staged_pending:
-                # The previous upload's copy may still be reading the staging buffer.
-                self._wp.synchronize_event(self._staged)
-            np.copyto(self._input_view, frames)
-            with self._lock:
-                self._wp.copy(self._frames, self._staging)
-                self._stream.record_event(self._staged)
-            self._staged_pending = True
+            self._transfers.upload_host(frames, self._frames)
         else:
             np.copyto(self._input_view, frames)  # host memory: no Warp call
+
+    def upload_frames(self, frames: Frames) -> None:
+        """Host frames through :meth:`upload`; CUDA frames copied on the device into the input buffer."""
+        self._check_open()
+        if frames.location != "cuda" or not self.is_cuda:
+            super().upload_frames(frames)
+            return
+        if frames.shape != self._input_shape:
+            raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
+        self._kept.append(self._transfers.upload_device(frames, self._frames))
+        if len(self._kept) > self.MAX_PENDING + 1:
+            self._kept.popleft()  # its copy ran before the kernels of a frame already collected
 
     @property
     def resident_preload(self) -> bool:
@@ -254,19 +265,26 @@ class WarpStream(Stream):
         """Wait for the device; return the small results, and the maps when ``maps`` is true
         (motion, cost, runner-up and texture always for a confidence stream)."""
         self._check_open()
-        wp = self._wp
+        if not self.is_cuda:
+            return self._outputs(self._summary_view, self._maps_view, maps)
+        return self._finish_download(self._start_download(maps))
+
+    def _start_download(self, maps: bool) -> tuple[int, bool]:
+        slot = self._transfers.start_download(self._summary, self._maps, with_maps=maps or self.confidence)
+        return slot, maps
+
+    def _finish_download(self, ticket: tuple[int, bool]) -> list[StepOutputs]:
+        slot, maps = ticket
+        return self._outputs(*self._transfers.finish_download(slot), maps)
+
+    def _outputs(self, summary: np.ndarray, planes_of: np.ndarray, maps: bool) -> list[StepOutputs]:
+        """One StepOutputs per stream, copied out of the host views of ``summary`` and the maps."""
         fields = maps or self.confidence
-        if self.is_cuda:
-            with self._lock:
-                wp.copy(self._summary_host, self._summary)
-                if fields:
-                    wp.copy(self._maps_host, self._maps)
-            wp.synchronize_stream(self._stream)
         g = self.geometry
         gw, off = g.grid_width, self._hist_offset
         outputs = []
         for b in range(self.batch):
-            row = self._summary_view[b]
+            row = summary[b]
             out = StepOutputs(
                 histogram=row[off:off + g.bins].copy(),
                 threshold=int(row[0]),
@@ -274,7 +292,7 @@ class WarpStream(Stream):
                 column_top=row[1 + gw:1 + 2 * gw].copy(),
                 column_bottom=row[1 + 2 * gw:1 + 3 * gw].copy(),
             )
-            planes = self._maps_view[b]
+            planes = planes_of[b]
             if fields:
                 out.motion = planes[MOTION].copy()
                 out.cost = planes[COST].copy()
@@ -287,6 +305,39 @@ class WarpStream(Stream):
             outputs.append(out)
         return outputs
 
+    # -- overlapping frames (CUDA) -------------------------------------------
+    def submit(self, frames, *, maps: bool = True) -> None:
+        """On CUDA, queue the frame's copies and kernels and its results' copy, and return: the frame's
+        upload overlaps the previous frame's kernels. On the CPU, compute now (as :class:`Stream`)."""
+        if not self.is_cuda:
+            super().submit(frames, maps=maps)
+            return
+        self._check_open()
+        if isinstance(frames, Frames):
+            self.upload_frames(frames)
+        else:
+            self.upload(frames)
+        self.preprocess()
+        if not self.primed:
+            self.advance()
+            self.primed = True
+            self._pending.append(None)
+            return
+        self.match()
+        self.reduce()
+        ticket = self._start_download(maps)
+        self.advance()
+        self._pending.append(ticket)
+
+    def collect(self) -> list[StepOutputs] | None:
+        if not self.is_cuda:
+            return super().collect()
+        self._check_open()
+        if not self._pending:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        ticket = self._pending.popleft()
+        return None if ticket is None else self._finish_download(ticket)
+
     def advance(self) -> None:
         """Swap the roles of the two processed-frame buffers (no copy)."""
         self._check_open()
@@ -295,7 +346,7 @@ class WarpStream(Stream):
     def synchronize(self) -> None:
         self._check_open()
         if self.is_cuda:
-            self._wp.synchronize_stream(self._stream)
+            self._transfers.synchronize()
 
     def memory(self) -> dict[str, int]:
         """Bytes held: ``device`` (Warp arrays on the stream's device, host RAM for
@@ -309,14 +360,14 @@ class WarpStream(Stream):
         if self.closed:
             return
         if self.is_cuda:
-            self._wp.synchronize_stream(self._stream)
+            self._transfers.close()
         with self._lock:  # arrays are freed here, and a capture elsewhere must not see it
             self._release()
             self._device_arrays.clear()
             self._host_arrays.clear()
             self._frames = self._proc = self._maps = self._summary = None
-            self._summary_host = self._maps_host = None
-            self._input_view = self._summary_view = self._maps_view = None
+            self._transfers = self._input_view = self._summary_view = self._maps_view = None
+            self._kept.clear()
         self.closed = True
 
     def _release(self) -> None:
