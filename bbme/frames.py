@@ -301,8 +301,16 @@ def frames_to_host(frames: Frames) -> np.ndarray:
     if frames.location == "host":
         return frames.host
     if frames.location == "opencl":
-        host = frames.source.get()
-        return np.ascontiguousarray(host[None] if frames.batched_from is not None else host)
+        import pyopencl as cl
+
+        array = frames.source
+        # The bytes the (possibly pitched) frames span, read at once, then viewed with their strides.
+        span = 1 + sum((n - 1) * s for n, s in zip(frames.shape, frames.strides))
+        raw = np.empty(span, np.uint8)
+        queue = array.queue if array.queue is not None else cl.CommandQueue(array.context)
+        cl.enqueue_copy(queue, raw, array.base_data, src_offset=array.offset, wait_for=array.events or None,
+                        is_blocking=True)
+        return np.ascontiguousarray(np.lib.stride_tricks.as_strided(raw, frames.shape, frames.strides))
     import warp as wp
 
     shape, strides = frames.layout4()

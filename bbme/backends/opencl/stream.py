@@ -298,7 +298,12 @@ class OpenCLStream(Stream):
             raise RuntimeError(f"this {self.backend.name} stream was closed")
 
     def upload(self, frames):
+        """Copy host ``frames`` (batch, H, W[, 3]) uint8 to the device; :class:`~bbme.frames.Frames` of any
+        kind go through :meth:`upload_frames` (every variant's ``run`` calls this)."""
         self._check_open()
+        if isinstance(frames, Frames):
+            self.upload_frames(frames)
+            return
         expected = (self.batch,) + self.geometry.frame_shape
         if not isinstance(frames, np.ndarray):
             raise TypeError(f"frames must be a numpy.ndarray, got {type(frames).__name__}")

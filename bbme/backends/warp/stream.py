@@ -169,8 +169,12 @@ class WarpStream(Stream):
 
     # -- steps -------------------------------------------------------------
     def upload(self, frames: np.ndarray) -> None:
-        """Copy ``frames`` (batch, H, W) or (batch, H, W, 3) uint8 to the device (only the frames)."""
+        """Copy ``frames`` (batch, H, W) or (batch, H, W, 3) uint8 to the device (only the frames);
+        :class:`~bbme.frames.Frames` of any kind go through :meth:`upload_frames`."""
         self._check_open()
+        if isinstance(frames, Frames):
+            self.upload_frames(frames)
+            return
         if not isinstance(frames, np.ndarray):
             raise TypeError(f"frames must be a numpy.ndarray of uint8, got {type(frames).__name__}")
         if frames.dtype != np.uint8:
