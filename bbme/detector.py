@@ -94,6 +94,21 @@ class _StreamingBase:
             self._index = 0
             self._collected = 0
 
+    def pipelined(self, frames):
+        """Process an iterable of frames with one frame in flight: yields ``process``'s result of each, in order
+        (a list per step for :class:`BatchDetector`).
+
+        Each result comes once the next frame has been submitted (or the
+        frames have ended), so the host's work on one frame's result overlaps
+        the device's work on the next frame.
+        """
+        for frame in frames:
+            self.submit(frame)
+            if self.pending >= self.max_pending:
+                yield self.collect()
+        while self.pending:
+            yield self.collect()
+
     def _accept(self, value, name: str, batch: int | None):
         """``value`` checked and in the form streams take (a host array, or Frames), with its geometry.
 
@@ -295,21 +310,6 @@ class Detector(_StreamingBase):
         """
         outputs, index = self._collect()
         return None if outputs is None else self._result(outputs[0], 0, index)
-
-    def pipelined(self, frames):
-        """Process an iterable of frames with one frame in flight: yields ``process``'s result of each, in order.
-
-        Each result comes once the next frame has been submitted (or the
-        frames have ended), so the host's work on one frame's result overlaps
-        the device's work on the next frame.
-        """
-        for frame in frames:
-            self.submit(frame)
-            if self.pending >= self.max_pending:
-                yield self.collect()
-        while self.pending:
-            yield self.collect()
-
 
 class BatchDetector(_StreamingBase):
     """Detect obstacles in ``streams`` independent video streams at once.

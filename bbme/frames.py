@@ -8,7 +8,11 @@ A frame (or, for :class:`~bbme.BatchDetector`, a batch of frames) may be
   ``numpy.from_dlpack`` without a copy and then treated as the same values in
   NumPy;
 * a CUDA array: anything with ``__cuda_array_interface__`` (CuPy, PyTorch
-  CUDA tensors, Numba, Warp CUDA arrays) or a DLPack CUDA tensor (JAX);
+  CUDA tensors, Numba, Warp CUDA arrays) or a DLPack CUDA tensor (JAX). One
+  whose interface names the producer's stream (CuPy, Numba) is read through
+  the interface; the others through DLPack where they speak it (PyTorch's
+  interface names no stream), so that the producer's work is ordered before
+  the detector's either way;
 * a ``pyopencl.array.Array``.
 
 :func:`as_frames` classifies the input into :class:`Frames` and checks what
@@ -267,7 +271,9 @@ def as_frames(value, *, name: str = "frame", batch: int | None = None) -> Frames
         check_device_layout(frames, name, batch=batch)
         return frames
     interface = _cuda_interface(value)
-    if interface is not None:
+    # A CUDA array that names its producer's stream is read by its interface; one that does not (PyTorch's,
+    # Warp's) through DLPack where it speaks it, which orders it before the consumer's stream.
+    if interface is not None and (interface.get("stream") is not None or not hasattr(value, "__dlpack__")):
         frames, dtype = _from_cuda_interface(value, interface, name)
         check_values(dtype, frames.shape, name, batch=batch)
         check_device_layout(frames, name, batch=batch)

@@ -13,8 +13,6 @@ several threads never share Warp's process-wide state.
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 
 from ...frames import Frames
@@ -98,7 +96,6 @@ class WarpStream(Stream):
             self._summary_view = self._summary.numpy()
             self._maps_view = self._maps.numpy()
             self._input_view = self._frames.numpy()
-        self._kept = deque()  # device frames whose copies may still be queued, one per pending frame
 
         self._rows_kernel = warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(g.bins))
         self._columns_kernel = warp_reduce.reduce_columns_kernel()
@@ -195,9 +192,7 @@ class WarpStream(Stream):
             return
         if frames.shape != self._input_shape:
             raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
-        self._kept.append(self._transfers.upload_device(frames, self._frames))
-        if len(self._kept) > self.MAX_PENDING + 1:
-            self._kept.popleft()  # its copy ran before the kernels of a frame already collected
+        self._transfers.upload_device(frames, self._frames)
 
     @property
     def resident_preload(self) -> bool:
@@ -371,7 +366,6 @@ class WarpStream(Stream):
             self._host_arrays.clear()
             self._frames = self._proc = self._maps = self._summary = None
             self._transfers = self._input_view = self._summary_view = self._maps_view = None
-            self._kept.clear()
         self.closed = True
 
     def _release(self) -> None:

@@ -17,7 +17,8 @@ compute stream first waits for it (an event, not a device-wide sync), and
 the producer's stream then waits for the copy, so the producer may write the
 next frame into the same buffer at once. DLPack tensors are viewed with
 ``__dlpack__(stream=<the compute stream>)``, which asks the producer to order
-them before that stream's work.
+them before that stream's work; their producer's stream is not known, so the
+host waits for the copy itself (an event) before the call returns.
 
 Results come back into two pinned sets of host mirrors, so that a frame's
 results can be read while the next frame's are being copied.
@@ -122,6 +123,7 @@ class CudaTransfers:
         self._next_download = 0
         self._copier = ParallelCopy()
         self._producers: dict[int, object] = {}  # producer stream handle -> warp.Stream over it
+        self._copied = wp.Event(device)  # a device frame copied, where its producer's stream is unknown
 
     def upload_host(self, frames: np.ndarray, destination) -> None:
         """Queue the copy of host ``frames`` (the input buffer's shape) into ``destination``."""
@@ -140,9 +142,14 @@ class CudaTransfers:
             self.compute.record_event(self._landed[k])
         self._used[k] = True
 
-    def upload_device(self, frames: Frames, destination):
-        """Queue the device-to-device copy of CUDA ``frames`` into ``destination``, in the producer's
-        stream order; returns the view, which must stay referenced until the copy has run."""
+    def upload_device(self, frames: Frames, destination) -> None:
+        """Queue the device-to-device copy of CUDA ``frames`` into ``destination``, in the producer's order.
+
+        Where the producer's stream is known, it waits for the copy; where it
+        is not (a DLPack tensor, an interface without a stream), the host
+        waits for the copy (microseconds, after the work already queued), so
+        that either way the caller may write into its array once this returns.
+        """
         view = device_view(frames, self.device)
         producer = self._producer(frames.stream)
         with self._lock:
@@ -151,7 +158,10 @@ class CudaTransfers:
             self._wp.copy(destination, view, stream=self.compute)
             if producer is not None:
                 producer.wait_stream(self.compute)
-        return view
+            else:
+                copied = self.compute.record_event(self._copied)
+        if producer is None:
+            self._wp.synchronize_event(copied)
 
     def _producer(self, handle: int | None):
         if handle is None:
