@@ -67,6 +67,7 @@ from ..outputs import check_outputs
 from ..steering import steer
 from ..video import (FrameSource, InputError, JsonLinesWriter, OutputError, check_output_path, open_source,
                      open_writer, quiet_opencv)
+from .decode import add_decode_argument, host_image, open_nvdec_or_error
 from .docs import shipped_doc
 from .reporting import Stats, StdoutClosed, StdoutJsonLines, progress_bar
 from .serve import add_live_view_arguments, live_view_or_none, serve_address_or_error
@@ -135,6 +136,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="read at most N input frames (a camera runs until Ctrl-C otherwise)")
     parser.add_argument("--realtime", action="store_true",
                         help="deliver a recording's frames at their recorded pace (by their timestamps)")
+    add_decode_argument(parser)
     add_detector_arguments(parser)
     add_output_arguments(parser)
     add_live_view_arguments(parser)
@@ -280,6 +282,11 @@ class Outputs:
         return parts
 
     @property
+    def draws(self) -> bool:
+        """Whether an output draws on the frames (and so needs them on the host)."""
+        return self.annotated is not None or self.panels is not None
+
+    @property
     def files(self) -> bool:
         """Whether any output goes to a file (JSON on standard output does not count)."""
         return any(w is not None for w in (self.annotated, self.panels)) or isinstance(self.json, JsonLinesWriter)
@@ -376,6 +383,8 @@ def run_pipeline(source: FrameSource, detector: Detector, args: argparse.Namespa
                     steering = result.steering
                     latency = time.perf_counter() - arrived
                     record = frame_record(result, stamp_ns=stamp_ns, seconds=seconds, latency_s=latency)
+                    if outputs.draws or live is not None:
+                        frame = host_image(frame)  # a device frame (--decode nvdec) is copied only to be drawn
                     outputs.write(frame, result, steering, record)
                     if live is not None:
                         live.publish(frame, result, steering, record)
@@ -472,11 +481,16 @@ def run(args: argparse.Namespace) -> int:
     serve_at = serve_address_or_error(args)
     if isinstance(serve_at, int):
         return serve_at
-    try:
-        source = open_source(args.input, topic=args.topic)
-    except InputError as exc:
-        error(str(exc))
-        return 1
+    if getattr(args, "decode", "cpu") == "nvdec":
+        source = open_nvdec_or_error(args, error)
+        if isinstance(source, int):
+            return source
+    else:
+        try:
+            source = open_source(args.input, topic=args.topic)
+        except InputError as exc:
+            error(str(exc))
+            return 1
     detector = detector_or_error(args, maps=bool(args.panels) or serve_at is not None,
                                  fps=args.fps if args.fps else source.fps)
     if isinstance(detector, int):
