@@ -95,6 +95,21 @@ def test_batches(engine):
             assert_same_result(e, g)
 
 
+def test_opencl_pinned_staging(clip, monkeypatch):
+    # The mapped ALLOC_HOST_PTR buffers a GPU gets, forced on whatever OpenCL device is here.
+    from bbme.backends.opencl.transfer import OverlappedCopies
+
+    opencl = [n for n in bbme.backends() if n.startswith("opencl:")]
+    if not opencl:
+        pytest.skip("no OpenCL device here")
+    monkeypatch.setattr(OverlappedCopies, "PINNED", True)
+    expected = processed("numpy", None, clip)
+    detector = bbme.Detector(backend=opencl[0], **PARAMS)
+    assert_same_sequence(expected, submitted(detector, clip, depth=2))
+    assert detector.memory()["host"] > 2 * clip[0].nbytes  # the two staging buffers at least
+    detector.reset()  # closes the stream: unmaps and releases the pinned buffers
+
+
 def test_misuse_is_refused(clip):
     detector = bbme.Detector(backend="numpy", **PARAMS)
     with pytest.raises(RuntimeError, match="collect\\(\\) without a frame submitted"):

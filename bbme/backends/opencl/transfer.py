@@ -62,6 +62,8 @@ class OverlappedCopies:
     """
 
     SLOTS = 2
+    #: Pinned (mapped ``ALLOC_HOST_PTR``) host arrays: None means on GPUs only; True forces them (tests).
+    PINNED: bool | None = None
 
     def __init__(self, stream):
         self.stream = stream
@@ -70,7 +72,7 @@ class OverlappedCopies:
         g, batch = stream.geometry, stream.batch
         frame_shape = (batch, *g.frame_shape)
         self._mapped: list[tuple[cl.Buffer, np.ndarray]] = []  # pinned buffers and their mapped views
-        pinned = stream.is_gpu
+        pinned = stream.is_gpu if self.PINNED is None else self.PINNED
         self.staging = [self._host(frame_shape, np.uint8, pinned) for _ in range(self.SLOTS)]
         self.small = [self._host(stream._host["small"].shape, np.int32, pinned) for _ in range(self.SLOTS)]
         self.maps = [self._host(stream._host["maps"].shape, np.int32, pinned) for _ in range(self.SLOTS)]
