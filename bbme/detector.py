@@ -286,10 +286,10 @@ class Detector(_StreamingBase):
         call returns without waiting for them, so the next frame's upload
         overlaps this frame's kernels; elsewhere the frame is processed now.
         Results are those :meth:`process` gives, frame for frame. At most
-        :attr:`max_pending` frames may wait to be collected; the frame (its
-        values, or a device array's contents) may be reused once ``submit``
-        returns, except a DLPack CUDA tensor without a stream of its own,
-        which must stay unchanged until its result is collected.
+        :attr:`max_pending` frames may wait to be collected. The caller may
+        write into the frame's array again once ``submit`` returns (host
+        values are copied into staging; device frames are ordered as
+        docs/FRAMES.md says).
 
         Parameters
         ----------
