@@ -119,10 +119,10 @@ class _StreamingBase:
         frames = self._frames_backend.accept_frames(as_frames(value, name=name, batch=batch), name, batch=batch)
         frame_shape = frames.shape if batch is None else frames.shape[1:]
         geometry = self._check_shape(frame_shape, name if batch is None else f"{name}[i]")
-        if batch is None:
-            frames = frames.batched()
-        # Host values take the streams' array path; device frames go as Frames.
-        return (frames.host if frames.location == "host" else frames), geometry
+        # Host values take the streams' array path; device frames go as Frames, batch-leading either way.
+        if frames.location == "host":
+            return (frames.host if batch is not None else frames.host[None]), geometry
+        return (frames if batch is not None else frames.batched()), geometry
 
     def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
         if self._geometry is None:

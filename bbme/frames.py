@@ -48,9 +48,9 @@ ACCEPTED = ("a uint8 array: numpy.ndarray, a DLPack or __cuda_array_interface__ 
             "(PyTorch, CuPy, Warp, Numba, JAX), or a pyopencl.array.Array")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Frames:
-    """One input, classified.
+    """One input, classified (made once per frame: a plain slotted dataclass, cheap to build).
 
     Attributes
     ----------
@@ -112,7 +112,9 @@ class Frames:
         if self.location == "cuda":
             where = f" on cuda:{self.device}" if self.device is not None else ""
             return f"a CUDA array{where} ({self.type_name})"
-        return f"a pyopencl array on {self.source.queue.device.name.strip()} ({self.type_name})"
+        queue = self.source.queue
+        device = queue.device if queue is not None else self.source.context.devices[0]
+        return f"a pyopencl array on {device.name.strip()} ({self.type_name})"
 
     def with_layout(self, shape, strides, pointer: int, view=None) -> "Frames":
         """The frames with the layout a backend's ``view`` of them gave."""
@@ -184,7 +186,9 @@ def check_device_layout(frames: Frames, name: str, *, batch: int | None) -> None
     inner = (channels, 1) if channels == 3 else (1,)
     outer = tuple(strides[:len(strides) - len(inner)])  # (pitch,) or (frame stride, pitch)
     pitch = outer[-1]
-    ok = tuple(strides[len(outer):]) == inner and (pitch >= row_bytes or height == 1)
+    inner_sizes = shape[len(outer):]
+    ok = all(size == 1 or step == want for size, step, want in zip(inner_sizes, strides[len(outer):], inner))
+    ok = ok and (pitch >= row_bytes or height == 1)
     if ok and len(outer) == 2:  # a batch: frames at least H rows apart
         ok = outer[0] >= height * pitch or shape[0] == 1
     if not ok:

@@ -14,11 +14,14 @@ into what is queued and what is waited for, so that a stream can take the
 next frame while the device works on the last (``Detector.submit``); a
 stream that cannot overlap them computes at ``submit``.
 
-Frames reach a stream as :class:`bbme.frames.Frames` (:meth:`Stream.upload_frames`)
-after the backend has accepted them (:meth:`Backend.accept_frames`): host
-frames everywhere, device frames where the backend reads them in place. A backend family (``warp``, ``opencl``) has *variants*: stream
-classes that differ in their kernels, each listed in the family's
-``VARIANTS`` table by name, so adding a variant is one file and one line.
+Frames reach a stream as host arrays, or as :class:`bbme.frames.Frames`
+(:meth:`Stream.upload_frames`) once the backend has accepted them
+(:meth:`Backend.accept_frames`): device frames where the backend reads them
+in place.
+
+A backend family (``warp``, ``opencl``) has *variants*: stream classes that
+differ in their kernels, each listed in the family's ``VARIANTS`` table by
+name, so adding a variant is one file and one line.
 """
 
 from __future__ import annotations
