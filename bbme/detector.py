@@ -244,6 +244,11 @@ class Detector(_StreamingBase):
     >>> det = bbme.Detector(backend="numpy")
     >>> for frame in frames:              # (H, W, 3) BGR uint8
     ...     result = det.process(frame)   # None for the first frame
+    >>> for result in det.pipelined(frames):  # one frame in flight: submit() and collect()
+    ...     pass
+
+    Frames may be NumPy arrays, DLPack host arrays, or device arrays the
+    backend reads in place (docs/FRAMES.md).
     """
 
     def __init__(self, *, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 2,

@@ -86,7 +86,6 @@ def timed_run(detector, frames, *, pipelined: bool, seconds: float) -> tuple[flo
     """Frames/s, per-frame latencies (s) and the frame count of one run of at least ``seconds``."""
     latencies: list[float] = []
     count = 0
-    detector.reset()
     deadline = time.perf_counter() + seconds
     started = time.perf_counter()
     if not pipelined:
@@ -108,12 +107,12 @@ def timed_run(detector, frames, *, pipelined: bool, seconds: float) -> tuple[flo
         for index, _ in enumerate(detector.pipelined(feed())):
             latencies.append(time.perf_counter() - submitted[index])
     elapsed = time.perf_counter() - started
-    return count / elapsed, latencies[1:], count
+    return count / elapsed, latencies, count
 
 
 def measure(make_detector, frames, *, pipelined, seconds, repeats) -> dict:
     detector = make_detector()
-    for frame in frames[:4]:  # compile and warm up
+    for frame in frames[:4]:  # open the stream (allocate, compile, capture) and warm up; runs continue it
         detector.process(frame)
     runs, latencies, total = [], [], 0
     for _ in range(repeats):
