@@ -94,6 +94,17 @@ class _StreamingBase:
             self._index = 0
             self._collected = 0
 
+    def _frame_buffer(self) -> np.ndarray:
+        """(batch, H, W[, 3]): the stream's input buffer (see :meth:`Detector.frame_buffer`), or a new host array."""
+        with self._in_use:
+            if self._stream is None:
+                raise RuntimeError("frame_buffer() needs the stream's frame shape: give the first frame to "
+                                   "process() or submit() first")
+            buffer = self._stream.input_buffer()
+        if buffer is None:
+            buffer = np.empty((self._batch, *self._geometry.frame_shape), np.uint8)
+        return buffer
+
     def pipelined(self, frames):
         """Process an iterable of frames with one frame in flight: yields ``process``'s result of each, in order
         (a list per step for :class:`BatchDetector`).
@@ -308,6 +319,23 @@ class Detector(_StreamingBase):
         frames, geometry = self._accept(frame, "frame", None)
         self._submit(frames, geometry)
 
+    def frame_buffer(self) -> np.ndarray:
+        """A host array (H, W[, 3]) uint8 to write the next frame into, then give to :meth:`process` or :meth:`submit`.
+
+        On a Warp CUDA backend it is the pinned staging buffer that frame is
+        uploaded from, so the frame is not copied on the host (a camera or
+        decoder can read into it: ``capture.read(image=buffer)``); each call
+        waits until the buffer it returns is free, so call it for every
+        frame. Elsewhere it is a new host array. The first frame sets the
+        shape, so it must have been given.
+
+        Raises
+        ------
+        RuntimeError
+            Before the stream's first frame.
+        """
+        return self._frame_buffer()[0]
+
     def collect(self) -> Result | None:
         """The result of the oldest frame submitted and not yet collected (``None`` for a stream's first frame).
 
@@ -358,6 +386,10 @@ class BatchDetector(_StreamingBase):
         """Queue one frame per stream (see :meth:`Detector.submit`)."""
         frames, geometry = self._accept(frames, "frames", self._batch)
         self._submit(frames, geometry)
+
+    def frame_buffer(self) -> np.ndarray:
+        """A host array (streams, H, W[, 3]) uint8 for the next frames (see :meth:`Detector.frame_buffer`)."""
+        return self._frame_buffer()
 
     def collect(self) -> list[Result] | None:
         """The results of the oldest frames submitted and not yet collected (see :meth:`Detector.collect`)."""

@@ -11,7 +11,11 @@ on every GPU backend here, for 1080p S16 R32 (scale 1) and 640x480 /2 S8 R16
 * ``host pipelined``: the same frames through ``pipelined()`` (one frame in flight);
 * ``device``: frames already on the device (Warp CUDA arrays on Warp backends,
   pyopencl arrays on OpenCL), ``process()``;
-* ``device pipelined``: the same through ``pipelined()``.
+* ``device pipelined``: the same through ``pipelined()``;
+* ``pinned buffer`` and ``pinned buffer pipelined`` (Warp CUDA): each frame
+  given as ``detector.frame_buffer()``, the pinned staging buffer, without
+  writing it here (it stands for a camera or decoder filling it): the host
+  copy is left out, what remains is the upload and the rest.
 
 Each row gives frames/s (median of ``--repeats`` runs, with their spread) and
 the per-frame latency p50 and p99 (frame in to obstacles out: for the
@@ -88,10 +92,13 @@ def timed_run(detector, frames, *, pipelined: bool, seconds: float) -> tuple[flo
     count = 0
     deadline = time.perf_counter() + seconds
     started = time.perf_counter()
+    def frame():
+        return detector.frame_buffer() if frames is None else frames[count % len(frames)]
+
     if not pipelined:
         while time.perf_counter() < deadline or count < 50:
             tick = time.perf_counter()
-            detector.process(frames[count % len(frames)])
+            detector.process(frame())
             latencies.append(time.perf_counter() - tick)
             count += 1
     else:
@@ -101,7 +108,7 @@ def timed_run(detector, frames, *, pipelined: bool, seconds: float) -> tuple[flo
             nonlocal count
             while time.perf_counter() < deadline or count < 50:
                 submitted.append(time.perf_counter())
-                yield frames[count % len(frames)]
+                yield frame()
                 count += 1
 
         for index, _ in enumerate(detector.pipelined(feed())):
@@ -110,9 +117,10 @@ def timed_run(detector, frames, *, pipelined: bool, seconds: float) -> tuple[flo
     return count / elapsed, latencies, count
 
 
-def measure(make_detector, frames, *, pipelined, seconds, repeats) -> dict:
+def measure(make_detector, frames, *, pipelined, seconds, repeats, warm_up) -> dict:
+    """``frames`` None: each frame is the detector's frame_buffer() (see the module docstring)."""
     detector = make_detector()
-    for frame in frames[:4]:  # open the stream (allocate, compile, capture) and warm up; runs continue it
+    for frame in warm_up[:4]:  # open the stream (allocate, compile, capture) and warm up; runs continue it
         detector.process(frame)
     runs, latencies, total = [], [], 0
     for _ in range(repeats):
@@ -209,6 +217,8 @@ def main(argv=None) -> int:
             device = on_device(backend, host)
             cases = [("host", host, False, None), ("host pipelined", host, True, None),
                      ("device", device, False, None), ("device pipelined", device, True, None)]
+            if backend.startswith("warp:cuda"):
+                cases += [("pinned buffer", None, False, None), ("pinned buffer pipelined", None, True, None)]
             if batches is not None:
                 device_batches = on_device(backend, batches)
                 cases += [(f"host, {BATCH} streams", batches, False, BATCH),
@@ -224,7 +234,7 @@ def main(argv=None) -> int:
                        "streams": streams or 1}
                 try:
                     row.update(measure(make, frames, pipelined=pipelined, seconds=args.seconds,
-                                       repeats=args.repeats))
+                                       repeats=args.repeats, warm_up=host if streams is None else batches))
                     row["frames_per_s"] = row["fps"] * (streams or 1)
                 except Exception as exc:  # noqa: BLE001 - one failed row must not lose the others
                     row["error"] = f"{type(exc).__name__}: {exc}"

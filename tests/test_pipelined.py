@@ -110,6 +110,30 @@ def test_opencl_pinned_staging(clip, monkeypatch):
     detector.reset()  # closes the stream: unmaps and releases the pinned buffers
 
 
+def test_frame_buffer(engine, clip):
+    # Frames written into frame_buffer() (pinned staging on Warp CUDA, a host array elsewhere).
+    backend, variant = engine
+    expected = processed("numpy", None, clip)
+    detector = bbme.Detector(backend=backend, variant=variant, **PARAMS)
+    with pytest.raises(RuntimeError, match=r"frame_buffer\(\) needs the stream's frame shape"):
+        detector.frame_buffer()
+    got = [detector.process(clip[0])]
+    for frame in clip[1:4]:
+        buffer = detector.frame_buffer()
+        assert buffer.shape == frame.shape and buffer.dtype == np.uint8
+        buffer[...] = frame
+        got.append(detector.process(buffer))
+    for frame in clip[4:]:
+        buffer = detector.frame_buffer()
+        buffer[...] = frame
+        detector.submit(buffer)
+        got.append(detector.collect())
+    assert_same_sequence(expected, got)
+    batch = bbme.BatchDetector(streams=2, backend=backend, variant=variant, **PARAMS)
+    batch.process(np.stack([clip[0], clip[1]]))
+    assert batch.frame_buffer().shape == (2, *clip[0].shape)
+
+
 def test_misuse_is_refused(clip):
     detector = bbme.Detector(backend="numpy", **PARAMS)
     with pytest.raises(RuntimeError, match="collect\\(\\) without a frame submitted"):

@@ -119,6 +119,11 @@ class Stream(ABC):
         """
         self.upload(frames.host if frames.location == "host" else frames_to_host(frames))
 
+    def input_buffer(self) -> np.ndarray | None:
+        """A host array (batch, H, W[, 3]) uint8 that the next :meth:`upload` reads without a host copy
+        (pinned staging), where the stream has one; it is free to be written when returned."""
+        return None
+
     def synchronize(self) -> None:
         """Wait for all queued device work."""
 

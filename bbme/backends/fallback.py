@@ -187,6 +187,11 @@ class GuardedStream:
         """Frames submitted and not yet collected."""
         return self.frames_run - self.frames_collected
 
+    def input_buffer(self):
+        """:meth:`Stream.input_buffer` of the stream now computing."""
+        self._raise_if_stopped()
+        return self._stream.input_buffer()
+
     def _fault_of(self, exc: Exception, frame: int) -> DeviceFaultError:
         """The fault of ``exc`` on ``frame``; raised at once (and kept) without a fallback."""
         fault = DeviceFaultError(self.backend.name, self.variant, frame, exc)

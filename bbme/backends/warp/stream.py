@@ -184,6 +184,13 @@ class WarpStream(Stream):
         else:
             np.copyto(self._input_view, frames)  # host memory: no Warp call
 
+    def input_buffer(self) -> np.ndarray | None:
+        """On CUDA, the pinned staging buffer (batch, H, W[, 3]) the next upload reads without a host copy."""
+        self._check_open()
+        if not self.is_cuda:
+            return None
+        return self._transfers.next_staging().reshape(self._input_shape)
+
     def upload_frames(self, frames: Frames) -> None:
         """Host frames through :meth:`upload`; CUDA frames copied on the device into the input buffer."""
         self._check_open()

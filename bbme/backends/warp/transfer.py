@@ -20,6 +20,10 @@ next frame into the same buffer at once. DLPack tensors are viewed with
 them before that stream's work; their producer's stream is not known, so the
 host waits for the copy itself (an event) before the call returns.
 
+A frame written straight into the next staging buffer (``next_staging``,
+``Detector.frame_buffer()``) skips the host copy: a camera or decoder that
+fills it leaves only the host-to-device copy.
+
 Results come back into two pinned sets of host mirrors, so that a frame's
 results can be read while the next frame's are being copied.
 """
@@ -113,7 +117,8 @@ class CudaTransfers:
         self._landing = [device_array(f"landing{k}", frames_shape, wp.uint8) for k in slots]
         self._uploaded = [wp.Event(device) for _ in slots]  # staging k copied into landing k
         self._landed = [wp.Event(device) for _ in slots]  # landing k copied into the input buffer
-        self._used = [False] * self.SLOTS
+        self._used = [False] * self.SLOTS  # staging k's copy may still be running
+        self._landing_used = [False] * self.SLOTS  # landing k's copy into the input may still be queued
         self._next_upload = 0
         self.summary_host = [host_array(f"summary{k}", summary_shape, wp.int32) for k in slots]
         self.maps_host = [host_array(f"maps{k}", maps_shape, wp.int32) for k in slots]
@@ -125,22 +130,36 @@ class CudaTransfers:
         self._producers: dict[int, object] = {}  # producer stream handle -> warp.Stream over it
         self._copied = wp.Event(device)  # a device frame copied, where its producer's stream is unknown
 
-    def upload_host(self, frames: np.ndarray, destination) -> None:
-        """Queue the copy of host ``frames`` (the input buffer's shape) into ``destination``."""
-        wp, k = self._wp, self._next_upload
-        self._next_upload = (k + 1) % self.SLOTS
+    def next_staging(self) -> np.ndarray:
+        """The pinned staging buffer the next upload reads, once it is free: a frame written into it
+        is not copied on the host (see :meth:`upload_host`)."""
+        k = self._next_upload
         if self._used[k]:
-            wp.synchronize_event(self._uploaded[k])  # staging k is read by its copy of two frames ago
-        self._copier.copy(self._staging_views[k], frames)
+            self._wp.synchronize_event(self._uploaded[k])  # read by its copy of two frames ago
+            self._used[k] = False
+        return self._staging_views[k]
+
+    def upload_host(self, frames: np.ndarray, destination) -> None:
+        """Queue the copy of host ``frames`` (the input buffer's shape) into ``destination``.
+
+        Frames that are the next staging buffer itself (written through
+        :meth:`next_staging`) go to the device without a host copy.
+        """
+        wp = self._wp
+        staging = self.next_staging()
+        k = self._next_upload
+        self._next_upload = (k + 1) % self.SLOTS
+        if frames.ctypes.data != staging.ctypes.data:
+            self._copier.copy(staging, frames)
         with self._lock:
-            if self._used[k]:
+            if self._landing_used[k]:
                 self.upload_stream.wait_event(self._landed[k])  # landing k was emptied two frames ago
             wp.copy(self._landing[k], self._staging[k], stream=self.upload_stream)
             self.upload_stream.record_event(self._uploaded[k])
             self.compute.wait_event(self._uploaded[k])
             wp.copy(destination, self._landing[k], stream=self.compute)
             self.compute.record_event(self._landed[k])
-        self._used[k] = True
+        self._used[k] = self._landing_used[k] = True
 
     def upload_device(self, frames: Frames, destination) -> None:
         """Queue the device-to-device copy of CUDA ``frames`` into ``destination``, in the producer's order.
