@@ -12,7 +12,7 @@
   preprocessing (the last reader of the input buffer), so the write overlaps
   the previous frame's search. Results are read into one of two sets of host
   arrays, so one frame's results can be read while the next frame's arrive.
-  On a CPU device this changes nothing but the order of the same work.
+  On a CPU device this is exact but no faster (one more host copy).
 """
 
 from __future__ import annotations
