@@ -89,7 +89,6 @@ class WarpStream(Stream):
             self._transfers = CudaTransfers(dev, frames_shape=self._frames_shape, summary_shape=(batch, summary_len),
                                             maps_shape=maps_shape, host_array=self._host_array,
                                             device_array=self._device_array, lock=self._lock)
-            self._stream = self._transfers.compute
             self._input_view = None
         else:
             self._transfers = None

@@ -5,7 +5,8 @@ buffers. A frame's values are copied (by up to four host threads for large
 frames) into staging buffer ``k``, copied to landing buffer ``k`` on the
 stream's own *upload* CUDA stream, and from there, on the compute stream
 (the device's current Warp stream, which the kernels run on), into the input
-buffer the kernels read. So the host-to-device copy of one frame runs while
+buffer the kernels read (the compute stream follows Warp's current stream
+if the caller changes it). So the host-to-device copy of one frame runs while
 the kernels of the previous frame do, and the kernels wait only for a
 device-to-device copy of a few microseconds. Each buffer is reused two
 frames later, after the events that say it is free.
@@ -130,6 +131,19 @@ class CudaTransfers:
         self._producers: dict[int, object] = {}  # producer stream handle -> warp.Stream over it
         self._copied = wp.Event(device)  # a device frame copied, where its producer's stream is unknown
 
+    def follow_current_stream(self) -> None:
+        """Make the device's current Warp stream the compute stream, where the kernels will run.
+
+        Warp launches on the device's current stream; if the caller changed
+        it (``wp.set_stream``), the new stream first waits for the old one,
+        so that this frame's copies and kernels stay after the last frame's.
+        """
+        current = self._wp.get_stream(self.device)
+        if current is not self.compute:
+            with self._lock:
+                current.wait_stream(self.compute)
+            self.compute = current
+
     def next_staging(self) -> np.ndarray:
         """The pinned staging buffer the next upload reads, once it is free: a frame written into it
         is not copied on the host (see :meth:`upload_host`)."""
@@ -146,6 +160,7 @@ class CudaTransfers:
         :meth:`next_staging`) go to the device without a host copy.
         """
         wp = self._wp
+        self.follow_current_stream()
         staging = self.next_staging()
         k = self._next_upload
         self._next_upload = (k + 1) % self.SLOTS
@@ -169,6 +184,7 @@ class CudaTransfers:
         waits for the copy (microseconds, after the work already queued), so
         that either way the caller may write into its array once this returns.
         """
+        self.follow_current_stream()
         view = device_view(frames, self.device)
         producer = self._producer(frames.stream)
         with self._lock:
