@@ -188,3 +188,19 @@ def test_cuda_frames_refused_by_opencl_and_cpu(clip):
     for backend in [n for n in bbme.backends() if n.startswith("opencl:") or n in ("numpy", "warp:cpu")]:
         with pytest.raises(TypeError, match="frame is a CUDA array"):
             bbme.Detector(backend=backend).process(array)
+
+
+def test_following_warps_current_stream(cuda_engine, clip):
+    # The caller switches Warp's current stream between frames: the detector follows it, in order.
+    import warp as wp
+
+    backend, variant = cuda_engine
+    device = bbme.backends.get_backend(backend).device
+    detector = bbme.Detector(backend=backend, variant=variant, **PARAMS)
+    streams = [wp.Stream(device), wp.Stream(device)]
+    got = []
+    for index, frame in enumerate(clip):
+        with wp.ScopedStream(streams[index % 2]):
+            got.append(detector.process(wp.array(frame, dtype=wp.uint8, device=device)))
+    for e, g in zip(run("numpy", None, clip), got[1:]):
+        assert_same_result(e, g)
