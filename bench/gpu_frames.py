@@ -195,7 +195,7 @@ def machine() -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", help="write the measurements here")
-    parser.add_argument("--seconds", type=float, default=1.5, help="length of one run (1.5)")
+    parser.add_argument("--seconds", type=float, default=1.0, help="length of one run (1.0)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per measurement; the median is reported (3)")
     parser.add_argument("--quick", action="store_true", help="one short run per measurement")
     parser.add_argument("--backends", help="comma-separated backend names (default: every GPU backend here), "

@@ -32,7 +32,8 @@ def clip():
     return list(SyntheticClip(5, height=48, width=64, seed=6, pan=3))
 
 
-def queue_of(backend: str, *, own_queue: bool = True):
+def queue_of(backend: str):
+    """A queue of the backend's context other than its streams' own: the producer's."""
     import pyopencl as cl
 
     return cl.CommandQueue(get_backend(backend).context)
@@ -73,7 +74,7 @@ def test_pyopencl_grey_and_batches(opencl_engine, clip):
     grey = [np.ascontiguousarray(f[..., 2]) for f in clip]
     for expected, got in zip(run("numpy", None, grey), run(backend, variant, [to_device(queue, f) for f in grey])):
         assert_same_result(expected, got)
-    steps = np.stack([np.stack(clip), np.stack(grey and clip[::-1])], axis=1)  # (time, 2, H, W, 3)
+    steps = np.stack([np.stack(clip), np.stack(clip[::-1])], axis=1)  # (time, 2, H, W, 3)
     plain = bbme.BatchDetector(streams=2, backend="numpy", **PARAMS)
     on_device = bbme.BatchDetector(streams=2, backend=backend, variant=variant, **PARAMS)
     for step in steps:
