@@ -41,7 +41,7 @@ class WarpStream(Stream):
     variant's confidence search kernel and the texture kernel, launched with
     the preprocessing; its maps come back every frame, in the same one copy.
 
-    On CUDA the copies are :class:`~bbme.backends.warp.transfer.CudaTransfers`'
+    On CUDA the copies are :class:`~bbme.backends.warp.transfer.CudaTransfers`
     (double-buffered pinned staging, an upload stream of the stream's own,
     pinned result mirrors), device frames are copied on the device, and
     :meth:`submit` queues a frame without waiting for the previous one's
