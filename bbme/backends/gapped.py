@@ -14,6 +14,7 @@ with frame ``t - gap``. Each frame still costs one search.
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Callable
 
 from .fallback import GuardedStream
@@ -42,6 +43,7 @@ class GappedStreams:
             self.close()
             raise
         self._frame = 0  # index of the next frame in the detector's stream
+        self._in_flight: deque[tuple[GuardedStream, ...]] = deque()  # per submitted frame, the streams it went to
 
     @property
     def backend(self):
@@ -52,19 +54,46 @@ class GappedStreams:
     def variant(self) -> str:
         return self._streams[(self._frame - 2) % self.gap if self._frame > 1 else 0].variant
 
+    def _next(self) -> tuple[GuardedStream, ...]:
+        """The streams the next frame goes to: every one for the first frame (which primes them), else one."""
+        if self._frame == 0:
+            return tuple(self._streams)
+        return (self._streams[(self._frame - 1) % self.gap],)
+
     def run(self, frames, *, maps: bool = True):
         """Frame ``t`` against frame ``t - gap`` (against frame 0 while ``t < gap``); ``None`` for frame 0."""
-        if self._frame == 0:
-            for stream in self._streams:
-                stream.frames_run = 0
-                stream.run(frames, maps=maps)  # primes: returns None
-            self._frame = 1
-            return None
-        stream = self._streams[(self._frame - 1) % self.gap]
-        stream.frames_run = self._frame  # a fault then names the detector's frame
-        outputs = stream.run(frames, maps=maps)
+        outputs = None
+        for stream in self._next():
+            stream.frames_run = self._frame  # a fault then names the detector's frame
+            outputs = stream.run(frames, maps=maps)
         self._frame += 1
         return outputs
+
+    def submit(self, frames, *, maps: bool = True) -> None:
+        """As :meth:`run`, the result to be had from :meth:`collect`, in the order of submission."""
+        streams = self._next()
+        for stream in streams:
+            stream.frames_run = self._frame
+            stream.submit(frames, maps=maps)
+        self._in_flight.append(streams)
+        self._frame += 1
+
+    def collect(self):
+        """The result of the oldest frame submitted (``None`` for the first frame)."""
+        if not self._in_flight:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        outputs = None
+        for stream in self._in_flight.popleft():
+            outputs = stream.collect()
+        return outputs
+
+    @property
+    def pending(self) -> int:
+        return len(self._in_flight)
+
+    def input_buffer(self):
+        """The input buffer of the stream that takes the next frame (see :meth:`Stream.input_buffer`)."""
+        return self._next()[0].input_buffer()
 
     def memory(self) -> dict[str, int]:
         total = {"device": 0, "host": 0}
