@@ -28,6 +28,7 @@ FAMILIES: dict[str, str] = {
     "opencl": "bbme.backends.opencl:OpenCLBackend",
     "opencv-stereobm": "bbme.backends.stereobm:StereoBMBackend",
     "opencv-dis": "bbme.backends.dis:DISBackend",
+    "opencv-sad": "bbme.backends.sad:OpenCVSADBackend",
 }
 
 
@@ -99,7 +100,8 @@ def resolve(name: str = "auto") -> tuple[Backend, str | None]:
     candidates = [get_backend(n) for n in backends()]
     chosen = get_backend("numpy")
     for kind, families in AUTO_PREFERENCE.items():
-        found = [b for f in families for b in candidates if b.family == f and b.kind == kind and b.exact]
+        found = [b for f in families for b in candidates if b.family == f and b.kind == kind and b.exact
+                 and not b.comparison]
         if found:
             chosen = found[0]
             break

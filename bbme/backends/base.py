@@ -120,6 +120,11 @@ class Stream(ABC):
         """Bytes held for this stream: ``{"device": ..., "host": ...}``."""
         return {"device": 0, "host": 0}
 
+    def search_work(self) -> str:
+        """What the block search computes, in words, for tables that set engines side by side."""
+        g = self.geometry
+        return f"block SAD, {2 * min(g.search_range, g.proc_width - g.block_size) + 1} offsets a block"
+
     def close(self) -> None:
         """Release device resources early (they are also released when collected)."""
 
@@ -156,6 +161,10 @@ class Backend(ABC):
     VARIANTS: ClassVar[Mapping[str, str]] = {}
     #: False for comparison engines that are not bit-exact with the reference.
     exact: ClassVar[bool] = True
+    #: True for engines the kernels are measured against (the paper's StereoBM, the same search
+    #: in OpenCV primitives, dense optical flow): ``auto`` and the CPU fallback never choose them,
+    #: and the benchmark's kernel targets do not count them, exact or not.
+    comparison: ClassVar[bool] = False
 
     def __init__(self, name: str, *, kind: str, description: str):
         self.name = name

@@ -97,6 +97,9 @@ class DISStream(Stream):
         self._motion = [None] * batch
         self._reduced = [None] * batch
 
+    def search_work(self) -> str:
+        return "dense optical flow (DIS ultrafast) per pixel, its mean per block"
+
     def upload(self, frames):
         g = self.geometry
         expected = (self.batch,) + g.frame_shape
@@ -157,6 +160,7 @@ class DISBackend(Backend):
 
     family = "opencv-dis"
     exact = False
+    comparison = True
     VARIANTS = {"ultrafast": "bbme.backends.dis:DISStream"}
 
     @classmethod

@@ -162,6 +162,13 @@ class StereoBMStream(Stream):
         self._motion = [None] * batch
         self._reduced = [None] * batch
 
+    def search_work(self) -> str:
+        st, g = self.settings, self.geometry
+        low = st["min_disparity"]
+        return (f"dense per-pixel disparity, numDisparities {st['num_disparities']} ({low}..{low + st['num_disparities'] - 1}, "
+                f"a multiple of 16; bbme searches {2 * min(g.search_range, g.proc_width - g.block_size) + 1}), "
+                f"window {st['window']}, sampled at block centres")
+
     def upload(self, frames):
         g = self.geometry
         expected = (self.batch,) + g.frame_shape
@@ -236,6 +243,7 @@ class StereoBMBackend(Backend):
 
     family = "opencv-stereobm"
     exact = False
+    comparison = True
     VARIANTS = {"stereobm": "bbme.backends.stereobm:StereoBMStream"}
 
     @classmethod

@@ -19,6 +19,9 @@ class PrunedStream(OpenCLStream):
     is tight from the start on steady motion.
     """
 
+    def search_work(self) -> str:
+        return super().search_work() + ", those that cannot win skipped by the exact block-sum bound"
+
     MATCH_SOURCE = "opencl_pruned.cl"
     MATCH_KERNEL = "match_pruned"
 

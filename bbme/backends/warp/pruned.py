@@ -15,6 +15,9 @@ class PrunedStream(WarpStream):
     A confidence stream runs :func:`~bbme.kernels.warp_pruned.match_pruned_confidence`.
     """
 
+    def search_work(self) -> str:
+        return super().search_work() + ", those that cannot win skipped by the exact block-sum bound"
+
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
         from bbme.kernels import warp_pruned
 
