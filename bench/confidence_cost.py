@@ -103,7 +103,8 @@ def main(argv=None) -> None:
     config = benchmark.CONFIGS[args.config]
     rows = []
     for name, variant in engines:
-        if not get_backend(name).exact or get_backend(name).family == benchmark.REFERENCE_FAMILY:
+        backend = get_backend(name)
+        if not backend.exact or backend.comparison or backend.family == benchmark.REFERENCE_FAMILY:
             continue
         rows.append(measure(name, variant, config, rounds=args.rounds, frames=args.frames))
         print(tabulate([rows[-1]], headers="keys", floatfmt=".3f"), flush=True)

@@ -25,6 +25,7 @@ defined; the other streams' programs hold none of its code.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import weakref
 from importlib import resources
@@ -149,6 +150,7 @@ class OpenCLStream(Stream):
         self.device: cl.Device = backend.device
         self.context: cl.Context = backend.context
         self.queue = cl.CommandQueue(self.context, self.device)
+        self._profiling_queue = None  # made by profiled(), when first asked for
         self.is_gpu = backend.kind == "gpu"
         #: Offsets beyond proc_width - S never fit in the frame, so no kernel looks further.
         self.search_extent = min(g.search_range, g.proc_width - g.block_size)
@@ -389,6 +391,27 @@ class OpenCLStream(Stream):
         self.queue.finish()
         self._pending_upload = None
 
+    @contextlib.contextmanager
+    def profiled(self):
+        """Within this context the stream enqueues on a profiling queue of its device, so that
+        events (and markers, ``cl.enqueue_marker(stream.queue)``) carry the device's timestamps.
+
+        Every launch takes its queue when enqueued, so nothing else changes; the
+        ordinary queue, without profiling's bookkeeping, comes back on exit.
+        """
+        self._check_open()
+        self.queue.finish()
+        ordinary = self.queue
+        if self._profiling_queue is None:
+            self._profiling_queue = cl.CommandQueue(self.context, self.device,
+                                                    properties=cl.command_queue_properties.PROFILING_ENABLE)
+        self.queue = self._profiling_queue
+        try:
+            yield self.queue
+        finally:
+            self.queue.finish()
+            self.queue = ordinary
+
     def memory(self):
         if self._closed:
             return {"device": 0, "host": 0}
@@ -405,5 +428,5 @@ class OpenCLStream(Stream):
         for buffer in self._buffers:
             buffer.release()
         self._buffers.clear()
-        self._pending_upload = self._preloaded = None
+        self._pending_upload = self._preloaded = self._profiling_queue = None
         self._closed = True
