@@ -263,7 +263,7 @@ def test_graph_parity_survives_reset(search, confidence, monkeypatch):
     rng = np.random.default_rng(5)
     g = geometry((40, 72, 3), block_size=4, search_range=6, scale=2)
     stream = get_backend(CPU).open_stream(g, variant="graph", confidence=confidence)
-    assert isinstance(stream, load_object(WarpBackend.VARIANTS[search]))
+    assert isinstance(stream.search, load_object(WarpBackend.VARIANTS[search]))
     frames = [rng.integers(0, 256, (1, 40, 72, 3), dtype=np.uint8) for _ in range(4)]
     assert_matches_reference(run_pairs(stream, frames[:2]), frames[:2], g)
     # After a reset the first frame lands in the other buffer: the other graph replays next.
@@ -354,28 +354,45 @@ def gpu_lanes(monkeypatch):
     monkeypatch.setattr(wp.config, "enable_cpu_blocks", True)
 
 
-def test_graph_captures_the_candidates_search_on_a_gpu():
-    from bbme.backends.warp.candidates import CandidatesStream
-    from bbme.backends.warp.graph import GraphStream, graph_over
-    from bbme.backends.warp.tiled import TiledStream
+def test_graph_composes_the_search_it_captures():
+    from bbme.backends.warp.graph import GraphStream
+    from bbme.backends.warp.stream import WarpStream
 
     assert set(GraphStream.SEARCH) == {"gpu", "cpu"}
-    assert GraphStream.SEARCH["gpu"] == "candidates"
-    on_gpu, on_cpu = graph_over(GraphStream.SEARCH["gpu"]), graph_over(GraphStream.SEARCH["cpu"])
-    assert issubclass(on_gpu, GraphStream) and issubclass(on_gpu, CandidatesStream)
-    assert issubclass(on_cpu, GraphStream) and issubclass(on_cpu, TiledStream)
-    # The graph's own steps come first: match and reduce do not launch again after a replay.
-    assert on_gpu.match is GraphStream.match and on_gpu.preprocess is GraphStream.preprocess
-    assert on_gpu._match_kernels is CandidatesStream._match_kernels
-    assert graph_over("candidates") is on_gpu  # one class per search
+    assert GraphStream.SEARCH["gpu"] == "candidates" and GraphStream.SEARCH["cpu"] == "tiled"
+    # No class is built at run time: the graph stream holds a stream of the search variant.
+    assert not issubclass(GraphStream, WarpStream)
+    # match() is written once, in WarpStream: the variants give only the launches it enqueues.
+    assert "match" in vars(WarpStream)
+    assert all("match" not in vars(load_object(path)) for name, path in WarpBackend.VARIANTS.items() if name != "graph")
 
 
+@needs_cpu
+def test_graph_replay_leaves_match_and_reduce_nothing_to_launch(monkeypatch):
+    g = geometry((32, 48), block_size=8, search_range=4, scale=1)
+    stream = get_backend(CPU).open_stream(g, variant="graph")
+    calls = []
+    for step in ("preprocess", "match", "reduce", "replay"):
+        real = getattr(stream.search, step)
+        monkeypatch.setattr(stream.search, step, lambda *a, _step=step, _real=real: calls.append(_step) or _real(*a))
+    frames = np.random.default_rng(2).integers(0, 256, (3, 1, 32, 48), dtype=np.uint8)
+    stream.run(frames[0])
+    assert calls == ["preprocess"]  # the first frame: nothing to match, no graph
+    calls.clear()
+    stream.run(frames[1])
+    stream.run(frames[2])
+    assert calls == ["replay", "replay"]
+    stream.close()
+
+
+@needs_cpu
 @pytest.mark.parametrize("variant", ["graph", "fastest", None])
-def test_graph_over_rejects_what_is_not_another_variant(variant):
-    from bbme.backends.warp.graph import graph_over
+def test_graph_rejects_a_search_that_is_not_another_variant(variant, monkeypatch):
+    from bbme.backends.warp.graph import GraphStream
 
+    monkeypatch.setitem(GraphStream.SEARCH, "cpu", variant)
     with pytest.raises(ValueError, match="other than 'graph'"):
-        graph_over(variant)
+        get_backend(CPU).open_stream(geometry((32, 48), block_size=8, search_range=4, scale=1), variant="graph")
 
 
 @needs_cpu
@@ -385,9 +402,12 @@ def test_graph_opens_the_search_of_its_device_kind():
     g = geometry((32, 48), block_size=8, search_range=4, scale=1)
     stream = get_backend(CPU).open_stream(g, variant="graph")
     assert isinstance(stream, GraphStream)
-    assert isinstance(stream, load_object(WarpBackend.VARIANTS[GraphStream.SEARCH["cpu"]]))
-    assert stream.variant == "graph"
+    assert isinstance(stream.search, load_object(WarpBackend.VARIANTS[GraphStream.SEARCH["cpu"]]))
+    assert stream.variant == "graph" and stream.search.variant == "tiled"
+    assert stream.device is stream.search.device and stream.memory() == stream.search.memory()
     stream.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        stream.upload(np.zeros((1, 32, 48), np.uint8))
 
 
 LAYOUT_CASES = {
@@ -582,7 +602,7 @@ def test_graph_of_the_candidates_search_with_gpu_lanes(confidence, gpu_lanes, mo
     frames = [f[None] for f in clip]
     g = geometry(frames[0].shape[1:], block_size=8, search_range=8, scale=1)
     stream = get_backend(CPU).open_stream(g, variant="graph", confidence=confidence)
-    assert stream._candidates_layout.threads > 1
+    assert stream.search._candidates_layout.threads > 1
     assert_matches_reference(run_pairs(stream, frames), frames, g)
     stream.close()
 
@@ -623,6 +643,8 @@ def test_confidence_kernels_load_for_confidence_streams_only(variant):
     g = geometry((40, 96), block_size=8, search_range=6, scale=1)
     paper = get_backend(CPU).open_stream(g, variant=variant)
     confident = get_backend(CPU).open_stream(g, variant=variant, confidence=True)
+    if variant == "graph":  # the kernels are those of the search the graph captures
+        paper, confident = paper.search, confident.search
     confidence_modules = {warp_common.texture.module, warp_naive.match_naive_confidence.module,
                           warp_pruned.match_pruned_confidence.module}
     paper_modules = {module for module, _ in paper._kernel_modules()}

@@ -10,27 +10,28 @@ assignment of the buffers (which is current, which previous), and each frame
 replays the one of its parity. That costs one more graph at open and no copy
 per frame.
 
-The search it captures is another variant's, named per kind of device by
-:attr:`GraphStream.SEARCH`: opening a ``GraphStream`` gives an instance of
-``GraphStream[<variant>]``, a class deriving from both ``GraphStream`` and that
-variant's stream class, so the graph holds exactly that variant's launches.
+The search it captures is another variant's stream, named per kind of
+device by :attr:`GraphStream.SEARCH`, which the graph stream holds
+(:attr:`GraphStream.search`): that stream owns the buffers, uploads the
+frames and downloads the results, and its
+:meth:`~bbme.backends.warp.stream.WarpStream.capture_frame` gives the graphs;
+the graph stream only decides, per step, whether to replay or to launch.
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
+from ..base import Stream, load_object
 
-from ..base import load_object
-from .stream import WarpStream
+__all__ = ["GraphStream"]
 
 
-class GraphStream(WarpStream):
+class GraphStream(Stream):
     """Another variant's per-frame launches, replayed from two captured graphs.
 
     ``preprocess`` of a frame that has a previous frame replays the whole
     frame's graph; ``match`` and ``reduce`` then find their work already
     queued. The first frame of a stream (nothing to match) only runs the
-    preprocess kernels, directly.
+    preprocess kernels, directly. Every other step is the search stream's.
     """
 
     #: The variant whose launches are captured, per kind of device: the fastest
@@ -40,74 +41,78 @@ class GraphStream(WarpStream):
     #: its work from its ``_*_kernels`` methods on the calling thread.
     SEARCH = {"gpu": "candidates", "cpu": "tiled"}
 
-    def __new__(cls, backend, geometry, batch=1, *, confidence=False):
-        if cls is GraphStream:
-            cls = graph_over(cls.SEARCH[backend.kind])
-        return super().__new__(cls)
-
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
-        super().__init__(backend, geometry, batch, confidence=confidence)
+        from . import WarpBackend
+
+        name = self.SEARCH[backend.kind]
+        if name not in WarpBackend.VARIANTS or name == "graph":
+            raise ValueError(f"the search a graph captures must be a Warp variant other than 'graph', got {name!r}")
+        search = load_object(WarpBackend.VARIANTS[name])(backend, geometry, batch, confidence=confidence)
+        search.variant = name
+        super().__init__(backend, geometry, search.batch, confidence=confidence)
+        #: The stream whose launches the graphs hold.
+        self.search = search
         self._queued = False  # True while this frame's match and reduce are queued in its graph
-        self._graphs = [self._capture(slot) for slot in (0, 1)]
+        # WarpBackend.open_stream holds the device lock meanwhile: a CPU capture is process-wide in Warp.
+        self._graphs = [search.capture_frame(slot) for slot in (0, 1)]
 
-    def _capture(self, slot: int):
-        """Capture one frame's launches with processed-frame buffer ``slot`` as the current one."""
-        wp = self._wp
-        saved = self._cur
-        self._cur = slot
-        # A CPU capture is process-wide in Warp: WarpBackend.open_stream holds the device lock meanwhile.
-        try:
-            # Modules are loaded at open (see _load), so the capture loads none.
-            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                self._preprocess_kernels(slot)
-                self._match_kernels()
-                self._reduce_kernels()
-        finally:
-            self._cur = saved
-        return capture.graph
-
+    # -- what the graph decides ------------------------------------------------------------------
     def preprocess(self) -> None:
-        self._check_open()
-        with self._lock:
-            if self.primed:
-                self._wp.capture_launch(self._graphs[self._cur])
-                self._queued = True
-            else:
-                self._preprocess_kernels(self._cur)
-                self._queued = False
+        if self.primed:
+            self.search.replay(self._graphs[self.search.current_slot])
+            self._queued = True
+        else:
+            self.search.preprocess()
+            self._queued = False
 
     def match(self) -> None:
-        self._check_open()
         if not self._queued:
-            with self._lock:
-                self._match_kernels()
+            self.search.match()
 
     def reduce(self) -> None:
-        self._check_open()
         if self._queued:
             self._queued = False
         else:
-            with self._lock:
-                self._reduce_kernels()
+            self.search.reduce()
 
     def advance(self) -> None:
-        super().advance()
+        self.search.advance()
         self._queued = False
 
-    def _release(self) -> None:
+    # -- the search stream's ---------------------------------------------------------------------
+    @property
+    def device(self):
+        return self.search.device
+
+    @property
+    def is_cuda(self) -> bool:
+        return self.search.is_cuda
+
+    @property
+    def resident_preload(self) -> bool:
+        return self.search.resident_preload
+
+    def upload(self, frames) -> None:
+        self.search.upload(frames)
+
+    def preload(self, frame_sets) -> None:
+        self.search.preload(frame_sets)
+
+    def use_preloaded(self, k: int) -> None:
+        self.search.use_preloaded(k)
+
+    def download(self, maps: bool):
+        return self.search.download(maps)
+
+    def synchronize(self) -> None:
+        self.search.synchronize()
+
+    def memory(self) -> dict[str, int]:
+        return self.search.memory()
+
+    def search_work(self) -> str:
+        return self.search.search_work() + f" ({self.search.variant}, replayed from a graph)"
+
+    def close(self) -> None:
+        self.search.close()
         self._graphs = []
-        super()._release()
-
-
-@lru_cache(maxsize=None)
-def graph_over(variant: str) -> type:
-    """The class ``GraphStream[variant]``: :class:`GraphStream` capturing the launches of ``variant``."""
-    from . import WarpBackend
-
-    if variant not in WarpBackend.VARIANTS or variant == "graph":
-        raise ValueError(f"the search a graph captures must be a Warp variant other than 'graph', got {variant!r}")
-    search = load_object(WarpBackend.VARIANTS[variant])
-    return type(f"GraphStream[{variant}]", (GraphStream, search), {
-        "__module__": __name__,
-        "__doc__": f"{GraphStream.__doc__.splitlines()[0]} The launches are those of {search.__name__}.",
-    })

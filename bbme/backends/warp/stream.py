@@ -225,6 +225,36 @@ class WarpStream(Stream):
         """Enqueue the block search of the current frame in the previous one (each variant's own)."""
         raise NotImplementedError
 
+    # -- what the graph variant captures and replays -------------------------------------------
+    @property
+    def current_slot(self) -> int:
+        """Which processed-frame buffer (0 or 1) receives the current frame."""
+        return self._cur
+
+    def capture_frame(self, slot: int):
+        """A graph of one whole frame's launches (steps 1-8) with buffer ``slot`` as the current one.
+
+        The caller holds the device lock (a CPU capture is process-wide in
+        Warp); the modules are loaded at open, so the capture loads none.
+        """
+        wp = self._wp
+        saved = self._cur
+        self._cur = slot
+        try:
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                self._preprocess_kernels(slot)
+                self._match_kernels()
+                self._reduce_kernels()
+        finally:
+            self._cur = saved
+        return capture.graph
+
+    def replay(self, graph) -> None:
+        """Launch a graph of :meth:`capture_frame`."""
+        self._check_open()
+        with self._lock:
+            self._wp.capture_launch(graph)
+
     def preprocess(self) -> None:
         self._check_open()
         with self._lock:
