@@ -132,6 +132,18 @@ def _device_steps_ms(driver: StepDriver, clock, count: int) -> dict:
     return {step: statistics.median(v) * 1e3 for step, v in spans.items()}
 
 
+def _on_device(rows: _Rows, measure: Callable, clock):
+    """``measure()`` where the device has a clock of its own; a clock that fails is noted, the row kept."""
+    if clock is None:
+        return None
+    try:
+        return measure()
+    except Exception as exc:  # the host clock's figures stand without the device's
+        rows.notes.append(f"{rows.name}/{rows.variant} at {rows.config.name}: no device time "
+                          f"({type(exc).__name__}: {exc})")
+        return None
+
+
 def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
     config, find = rows.config, find_obstacles_for(rows.config)
     stream, feeder = open_primed(rows.name, rows.variant, config, batch, frames=frames)
@@ -150,7 +162,8 @@ def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
         rss_start = rss_bytes()
         times, per_frame = _timed(whole, s, before)
         clock = device_clock(stream)
-        device_ms = _device_frame_ms(stream, feeder, clock, min(len(times), DEVICE_FRAMES)) if clock else None
+        device_ms = _on_device(rows, lambda: _device_frame_ms(stream, feeder, clock, min(len(times), DEVICE_FRAMES)),
+                               clock)
         mode = "pipeline" if batch == 1 else f"batch {batch}"
         rows.add(mode, batch, times, (memory_start, stream.memory()), (rss_start, rss_bytes()), search,
                  device_ms=device_ms)
@@ -166,7 +179,7 @@ def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
             rows.steps.append(StepTiming(
                 backend=rows.name, variant=rows.variant, config=config.name, frames_timed=count,
                 median_ms={k: statistics.median(v) * 1e3 for k, v in per_step.items()},
-                device_ms=_device_steps_ms(driver, clock, min(count, DEVICE_FRAMES)) if clock else None))
+                device_ms=_on_device(rows, lambda: _device_steps_ms(driver, clock, min(count, DEVICE_FRAMES)), clock)))
 
         if stream.resident_preload:
             sets = min(len(feeder.order), 8 if batch == 1 else 4)
