@@ -104,3 +104,29 @@ def test_step(benchmark, engine, bench_config, bench_seconds, step):
         assert stream.memory() == memory_start
     finally:
         stream.close()
+
+
+@pytest.mark.parametrize("preset", ["paper", "default"])
+def test_detector(benchmark, engine, bench_config, bench_seconds, preset):
+    """``Detector(preset=...).process(frame)``, the whole public pipeline with the preset's host stages."""
+    import bbme
+
+    name, variant = engine
+    detector = bbme.Detector(backend=name, variant=variant, preset=preset, block_size=bench_config.block_size,
+                             search_range=bench_config.search_range, scale=bench_config.scale)
+    feeder = runner.FrameFeeder(runner.bench_frames(bench_config))
+    detector.process(feeder.next()[0])
+    holder = {}
+
+    def setup():
+        holder["frame"] = feeder.next()[0]
+
+    def frame():
+        detector.process(holder["frame"])
+
+    rounds = runner.frames_to_time(frame, bench_seconds, minimum=3, before=setup)
+    memory_start = detector.memory()
+    benchmark.pedantic(frame, setup=setup, rounds=rounds, iterations=1)
+    _report(benchmark, engine=engine, config=bench_config, mode=f"detector {preset}", batch=1,
+            target=runner.target_fps(bench_config.name, "detector", get_backend(name).kind),
+            memory_start=memory_start, memory_end=detector.memory())
