@@ -141,7 +141,7 @@ class OpenCVSADStream(Stream):
         self._current = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._previous = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._frames = None
-        self._fields = [None] * batch  # per stream (motion, cost, second or None)
+        self._fields = [None] * batch  # per stream (motion, cost, second, texture); the last two None without confidence
         self._reduced = [None] * batch
         self._closed = False
 
@@ -191,11 +191,12 @@ class OpenCVSADStream(Stream):
             best = sads.argmin(axis=0)  # the first least SAD in rank order: the reference's tie-break
             motion = order[best]
             cost = np.take_along_axis(sads, best[None], axis=0)[0]
-            second = None
+            second = texture = None
             if self.confidence:
                 near = np.abs(order[:, None, None] - motion[None]) <= 1
                 second = np.where(near, _NOT_INSIDE, sads).min(axis=0).astype(np.int32)
-            self._fields[k] = (motion.astype(np.int32), cost.astype(np.int32), second)
+                texture = self._texture(cur)
+            self._fields[k] = (motion.astype(np.int32), cost.astype(np.int32), second, texture)
 
     def _texture(self, cur: np.ndarray) -> np.ndarray:
         g = self.geometry
@@ -208,19 +209,19 @@ class OpenCVSADStream(Stream):
 
     def reduce(self):
         self._check_open()
-        self._reduced = [reference.reduce(motion, self.geometry.search_range) for motion, _, _ in self._fields]
+        self._reduced = [reference.reduce(fields[0], self.geometry.search_range) for fields in self._fields]
 
     def download(self, maps):
         self._check_open()
         fields = maps or self.confidence
         out = []
-        for k, ((motion, cost, second), r) in enumerate(zip(self._fields, self._reduced)):
+        for (motion, cost, second, texture), r in zip(self._fields, self._reduced):
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],
                 motion=motion if fields else None, cost=cost if fields else None,
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
-                second=second, texture=self._texture(self._current[k]) if self.confidence else None,
+                second=second, texture=texture,
             ))
         return out
 
