@@ -21,7 +21,6 @@ Modes (rows of the table):
 from __future__ import annotations
 
 import statistics
-import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -65,8 +64,10 @@ class _Rows:
         self.notes: list[str] = []
         self._search: str | None = None
 
-    def search(self) -> str:
-        """The engine's search in words (from a stream of the configuration, opened once)."""
+    def search(self, stream=None) -> str:
+        """The engine's search in words: ``stream``'s, or a stream's of the configuration opened once."""
+        if stream is not None:
+            self._search = stream.search_work()
         if self._search is None:
             stream = get_backend(self.name).open_stream(self.config.geometry, variant=self.variant)
             try:
@@ -148,7 +149,7 @@ def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
     config, find = rows.config, find_obstacles_for(rows.config)
     stream, feeder = open_primed(rows.name, rows.variant, config, batch, frames=frames)
     try:
-        search = rows._search = stream.search_work()
+        search = rows.search(stream)
         memory_start = stream.memory()
         holder = {}
 
@@ -200,10 +201,8 @@ def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
 def _detector_mode(rows: _Rows, frames, s: Settings, preset: str, maps: bool, load: int) -> None:
     from ..detector import Detector
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a named backend does not warn; nothing else may
-        detector = Detector(backend=rows.name, variant=rows.variant, preset=preset, maps=maps,
-                            **{k: getattr(rows.config, k) for k in ("block_size", "search_range", "scale")})
+    detector = Detector(backend=rows.name, variant=rows.variant, preset=preset, maps=maps,
+                        **{k: getattr(rows.config, k) for k in ("block_size", "search_range", "scale")})
     feeder = FrameFeeder(frames)
     if detector.process(feeder.next()[0]) is not None:
         raise RuntimeError(f"{rows.name}/{rows.variant}: the first frame of a detector must give no result")
