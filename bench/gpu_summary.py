@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from tabulate import tabulate
+from bbme.benchmark.tables import markdown_table
 
 #: (heading, config, mode prefix, preset): the columns, in order.
 COLUMNS = (
@@ -50,7 +50,7 @@ def summary(data: dict) -> str:
                              for column in COLUMNS] for b, v in engines]
     parts = [f"GPUs: {'; '.join(data['machine'].get('gpus') or ['none'])}",
              "fps [range of the rounds] (latency p50/p99 ms a call)", "",
-             tabulate(table, headers=["engine"] + [c[0] for c in COLUMNS], tablefmt="github")]
+             markdown_table(["engine"] + [c[0] for c in COLUMNS], table, right=set(range(1, len(COLUMNS) + 1)))]
     for name, figures in data.get("copy_bandwidth", {}).items():
         rates = {k: v for k, v in figures.items() if k.endswith("_bytes_s")}
         line = ", ".join(f"{k.replace('_h2d_bytes_s', '')} {v / 1e9:.1f} GB/s" for k, v in rates.items())
@@ -61,11 +61,11 @@ def summary(data: dict) -> str:
         parts.append(f"{name}: host to device {line or figures.get('error', '-')}")
     targets = [t for t in data.get("targets", []) if t["target"].startswith("GPU")]
     if targets:
-        parts += ["", tabulate([[t["target"], t["required"], t["measured"], t["met"], t["by"],
-                                 f"{t['fraction_of_bound']:.1%} of {t['bound_fps']}" if "bound_fps" in t else "-"]
-                                for t in targets],
-                               headers=["target", "required", "measured", "met", "by", "of the bound"],
-                               tablefmt="github")]
+        parts += ["", markdown_table(
+            ["target", "required", "measured", "met", "by", "of the bound"],
+            [[t["target"], str(t["required"]), str(t["measured"]), str(t["met"]), t["by"],
+              f"{t['fraction_of_bound']:.1%} of {t['bound_fps']}" if "bound_fps" in t else "-"] for t in targets],
+            right={1, 2})]
     return "\n".join(parts)
 
 
