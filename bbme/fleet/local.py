@@ -19,6 +19,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
 import time
 import warnings
 from multiprocessing.connection import wait
@@ -58,6 +59,10 @@ def _worker_main(conn, name: str, device: str, options: dict, out_dir: str) -> N
             conn.send(("done", summary))
 
 
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
 class _Slot:
     """One worker slot: its device, its current process and the unit it holds."""
 
@@ -74,7 +79,14 @@ class _Slot:
         parent, child = context.Pipe()
         self.process = context.Process(target=_worker_main, args=(child, self.name, self.device, options, out_dir),
                                        name=f"bbme-batch {self.name}", daemon=True)
-        self.process.start()
+        # Started with Ctrl-C ignored, which the new interpreter inherits: a Ctrl-C while it is still
+        # importing must not print a worker's traceback; the parent decides what Ctrl-C stops.
+        held = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+        try:
+            self.process.start()
+        finally:
+            if held is not None:
+                signal.signal(signal.SIGINT, held)
         child.close()
         self.conn, self.pid, self.unit, self.ready = parent, self.process.pid, None, False
 
