@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # steering imports this module
+    from .steering import Steering
 
 __all__ = ["Obstacle", "StepOutputs", "Result"]
 

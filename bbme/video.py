@@ -253,13 +253,23 @@ class JsonLinesWriter:
         self.lines_written += 1
 
     def close(self) -> None:
-        if self._file.closed:
-            return
-        self._file.close()
+        """Publish the lines if any was written, else leave ``path`` as it was."""
         if self.lines_written:
-            publish(self._partial, self.path)
+            self.commit()
         else:
-            discard(self._partial)
+            self.abort()
+
+    def commit(self) -> Path:
+        """Publish the file, empty or not, onto ``path``."""
+        if not self._file.closed:
+            self._file.close()
+        return publish(self._partial, self.path)
+
+    def abort(self) -> None:
+        """Drop what was written; ``path`` stays as it was."""
+        if not self._file.closed:
+            self._file.close()
+        discard(self._partial)
 
     def __enter__(self):
         return self

@@ -20,7 +20,6 @@ import multiprocessing
 import os
 import signal
 import threading
-import time
 import warnings
 from multiprocessing.connection import wait
 

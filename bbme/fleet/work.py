@@ -28,6 +28,7 @@ from pathlib import Path
 
 from ..outputs import OutputError, discard, partial_path, publish
 from ..params import check_int
+from ..video import JsonLinesWriter
 from .inputs import Recording
 
 __all__ = ["Unit", "plan_units", "Layout", "write_json", "read_json", "LinesWriter"]
@@ -136,35 +137,6 @@ def read_json(path: str | os.PathLike):
         raise OutputError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
 
 
-class LinesWriter:
-    """JSON lines under a temporary name: :meth:`commit` publishes them, :meth:`abort` removes them.
-
-    Unlike ``bbme.video.JsonLinesWriter``, a unit with no result still
-    publishes its (empty) file, and a unit that fails leaves nothing.
-    """
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-        self.lines_written = 0
-        self._partial = partial_path(self.path)
-        try:
-            self._file = open(self._partial, "w", encoding="utf-8")
-        except OSError as exc:
-            discard(self._partial)
-            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-
-    def write(self, record: dict) -> None:
-        try:
-            self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
-        except OSError as exc:
-            raise OutputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self.lines_written += 1
-
-    def commit(self) -> Path:
-        self._file.close()
-        return publish(self._partial, self.path)
-
-    def abort(self) -> None:
-        if not self._file.closed:
-            self._file.close()
-        discard(self._partial)
+class LinesWriter(JsonLinesWriter):
+    """A unit's JSON lines under a temporary name: :meth:`commit` publishes them (empty ones too: a unit
+    with no result still says so), :meth:`abort` removes them (a unit that fails leaves nothing)."""
