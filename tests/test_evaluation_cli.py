@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -104,12 +103,8 @@ def test_never_overwrites_an_input(folders, tmp_path):
 
 def test_default_run_is_the_small_generated_suite(folders):
     done = bbme_evaluate("--no-progress", "--max-frames", "3", "--config", "paper")
-    if importlib.util.find_spec("bbme.evaluation.scenes") is None:
-        assert done.returncode == 1
-        assert "need bbme.evaluation.scenes" in one_error_line(done.stderr)
-    else:
-        assert done.returncode == 0, done.stderr
-        assert done.stdout.splitlines()[2].split()[0] == "paper"
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[2].split()[0] == "paper"
 
 
 def test_list():
