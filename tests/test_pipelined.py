@@ -72,6 +72,17 @@ def test_pipelined_generator(engine, clip):
     assert detector.process(clip[0]).frame_index == len(clip)
 
 
+def test_a_time_baseline_in_flight(engine, clip):
+    # At 30 fps the default preset compares frames 0.1 s apart: three streams take the frames in turn.
+    backend, variant = engine
+    expected = processed("numpy", None, clip, fps=30.0)
+    detector = bbme.Detector(backend=backend, variant=variant, fps=30.0, **PARAMS)
+    assert detector.frame_gap == 3
+    got = submitted(detector, clip, depth=2)
+    assert_same_sequence(expected, got)
+    assert [r.frame_gap for r in got[1:]] == [1, 2, 3, 3, 3, 3]
+
+
 def test_mixed_with_process_and_reference(clip):
     expected = processed("numpy", None, clip)
     detector = bbme.Detector(backend="numpy", **PARAMS)
