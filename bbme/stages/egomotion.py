@@ -126,14 +126,16 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     a, u = design[used, :terms], values[used]
     p = np.zeros(terms)
     p[0] = _median(u)
+    ridge = 1e-9 * np.eye(terms)
     for _ in range(ITERATIONS):
         residuals = u - a @ p
         z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
-        weights = np.where(np.abs(z) < 1, (1 - z * z) ** 2, 0.0)
+        weights = np.maximum(1 - z * z, 0.0)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
+        weights *= weights
         if np.count_nonzero(weights) < terms:
             break
         weighted = a.T * weights
-        updated = np.linalg.solve(weighted @ a + 1e-9 * np.eye(terms), weighted @ u)
+        updated = np.linalg.solve(weighted @ a + ridge, weighted @ u)
         converged = np.max(np.abs(updated - p)) < TOLERANCE
         p = updated
         if converged:
