@@ -53,10 +53,16 @@ def _detector(backend: str, preset: str, maps: bool, config) -> bbme.Detector:
                          search_range=config.search_range, scale=config.scale)
 
 
+def _cpu_stream(detector: bbme.Detector):
+    """The OpenCL stream inside the detector's one time-baseline slot (no fps: one) and its fault guard."""
+    (guarded,) = detector._stream._streams
+    return guarded._stream
+
+
 def _pieces(detector: bbme.Detector, frame: np.ndarray) -> tuple[dict, dict]:
     """One frame through the detector's steps, each timed; the stream's queue must be a profiling queue."""
     clock = time.perf_counter
-    stream = detector._stream._stream  # the CPU stream inside the fault guard
+    stream = _cpu_stream(detector)
     queue = stream.queue
     host, events = {}, {}
     t0 = clock()
@@ -80,7 +86,9 @@ def _pieces(detector: bbme.Detector, frame: np.ndarray) -> tuple[dict, dict]:
     t5 = clock()
     outputs = _unpack(stream, detector.maps)
     stream.advance()
+    detector._stream._frame += 1  # the bookkeeping of Detector.process, which these pieces stand for
     detector._index += 1
+    detector._collected += 1
     t6 = clock()
     stages = _stage_times(detector, outputs[0])
     t7 = clock()
@@ -105,12 +113,12 @@ def _stage_times(detector: bbme.Detector, out) -> dict:
     t = clock()
     if p.confidence:
         valid = confident_blocks(out.motion, out.cost, out.second, out.texture, geometry=g, uniqueness=p.uniqueness,
-                                 min_texture=p.min_texture)
+                                 distinctness=p.distinctness, min_texture=p.min_texture)
         times["confidence"], t = clock() - t, clock()
         model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks, spread_floor=p.spread_floor,
                                max_terms=p.fit_terms)
         times["fit"], t = clock() - t, clock()
-        mask = moving_blocks(out.motion, valid, model, spreads=p.spreads, min_residual=p.min_residual)
+        mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads, min_residual=p.min_residual)
         projection = mask.sum(axis=0).astype(np.int32)
         top, bottom = reference.column_extents(mask)
         times["moving"], t = clock() - t, clock()
@@ -168,7 +176,7 @@ def measure(backend: str, config, preset: str, maps: bool, frames: np.ndarray, c
     feeder = benchmark.FrameFeeder(frames)
     detector = _detector(backend, preset, maps, config)
     detector.process(feeder.next()[0])
-    stream = detector._stream._stream
+    stream = _cpu_stream(detector)
     host = {k: [] for k in HOST + STAGES}
     device = {k: [] for k in DEVICE}
     whole = []

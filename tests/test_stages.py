@@ -21,6 +21,7 @@ from bbme.stages.tracking import Tracker, box_iou
 from bbme.synthetic import SyntheticClip
 
 GEOMETRY = Params(block_size=8, search_range=6, scale=1).geometry((48, 80))  # 6 x 10 blocks
+FIT_GEOMETRY = Params().geometry((480, 640))  # the paper setting: 30 x 40 blocks, R 16
 
 
 def grid(value, dtype=np.int32):
@@ -85,7 +86,7 @@ def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
     background[5:25, 10:16] = False
     assert np.abs(model.field - truth)[background].max() < 0.6  # within the rounding of integer motions
     assert model.spread == 0.5 and model.inliers < model.blocks
-    moving = moving_blocks(motion, confident, model, spreads=3.0, min_residual=1.5)
+    moving = moving_blocks(motion, confident, model, geometry=FIT_GEOMETRY, spreads=3.0, min_residual=1.5)
     assert moving[5:25, 10:16][confident[5:25, 10:16]].all() and not moving[background].any()
 
 
@@ -97,7 +98,7 @@ def test_fit_needs_enough_blocks_and_fits_fewer_terms_with_few():
     confident[0, :25] = True
     model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
     assert len(model.coefficients) == 1 and model.coefficients[0] == pytest.approx(2)
-    assert not moving_blocks(motion, confident, None, spreads=3, min_residual=1.5).any()
+    assert not moving_blocks(motion, confident, None, geometry=FIT_GEOMETRY, spreads=3, min_residual=1.5).any()
 
 
 def test_a_followed_walker_moves_against_the_background():
@@ -106,8 +107,26 @@ def test_a_followed_walker_moves_against_the_background():
     motion[8:22, 18:24] = 0
     confident = np.ones((30, 40), bool)
     model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
-    moving = moving_blocks(motion, confident, model, spreads=3, min_residual=1.5)
+    moving = moving_blocks(motion, confident, model, geometry=FIT_GEOMETRY, spreads=3, min_residual=1.5)
     assert moving[8:22, 18:24].all() and moving.sum() == 14 * 6
+
+
+def test_blocks_whose_range_cuts_off_the_background_are_not_judged():
+    # A pan moves the image 5 px left (motion -5). The last block column can search only motions 0..16
+    # (its candidates must stay inside the frame), so whatever it finds there says nothing; the first
+    # column (motions -16..0) still sees the background and a walker in it.
+    geometry = FIT_GEOMETRY
+    lowest, highest = searchable_range(geometry)
+    assert (lowest[-1], highest[-1]) == (0, 16) and (lowest[0], highest[0]) == (-16, 0)
+    motion = np.full(geometry.grid_shape, -5, np.int32)
+    motion[:, -1] = 7                # the cut-off column's best guesses
+    motion[10:20, 0] = -12           # a walker at the left edge, moving faster than the pan
+    confident = np.ones(geometry.grid_shape, bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    assert model.field[:, -1].max() < lowest[-1]
+    moving = moving_blocks(motion, confident, model, geometry=geometry, spreads=3, min_residual=1.5)
+    assert not moving[:, -1].any()
+    assert moving[10:20, 0].all() and moving.sum() == 10
 
 
 # -- regions -----------------------------------------------------------------------------------------

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..params import Geometry
+from .confidence import searchable_range
 from .egomotion import BackgroundModel
 
 __all__ = ["moving_blocks"]
 
 
 def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundModel | None, *,
-                  spreads: float, min_residual: float) -> np.ndarray:
+                  geometry: Geometry, spreads: float, min_residual: float) -> np.ndarray:
     """Confident blocks moving differently from the background, faster or slower, either way.
 
     ``|motion - field| > max(spreads * spread, min_residual)``: more than
@@ -19,11 +21,29 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
     in the image while the background moves) counts as much as one crossing
     against it. With no model, nothing is moving.
 
+    Only blocks that could have matched the background are judged: the
+    model's motion must lie strictly inside the motions the block can search
+    (:func:`~bbme.stages.confidence.searchable_range`). In the columns at the
+    frame's edges the frame cuts the range; where it cuts off the
+    background's own motion (the edge towards which a pan moves the image),
+    the block's winner is whichever candidate happens to fit best, and its
+    departure from the background says nothing.
+
+    Parameters
+    ----------
+    motion : (grid_height, grid_width) int32
+    confident : (grid_height, grid_width) bool
+    model : BackgroundModel or None
+    geometry : Geometry
+    spreads, min_residual : float
+
     Returns
     -------
     (grid_height, grid_width) bool
     """
     if model is None:
         return np.zeros(motion.shape, dtype=bool)
+    lowest, highest = searchable_range(geometry)
+    reachable = (model.field > lowest[None, :]) & (model.field < highest[None, :])
     limit = max(spreads * model.spread, min_residual)
-    return confident & (np.abs(motion - model.field) > limit)
+    return confident & reachable & (np.abs(motion - model.field) > limit)
