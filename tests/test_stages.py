@@ -191,6 +191,20 @@ def test_velocity_expansion_time_to_contact_and_motion_labels():
     assert tracks[0].motion == "receding" and tracks[0].ttc_frames is None
 
 
+def test_a_box_cut_by_the_frame_edge_is_not_taken_as_approaching():
+    # A walker 80 px wide walks in from the left edge at 4 px a frame: while the frame cuts its box
+    # (frames 0-17), the box grows without the walker coming nearer; once whole, it is crossing.
+    entering, ignorant = make_tracker(extent=640), make_tracker()
+    for t in range(30):
+        right = 8 + 4 * t
+        detection = [Obstacle(x0=0, y0=10, x1=right, y1=110)] if right <= 80 else [box(right - 80, width=80)]
+        cut, uncut = entering.update(detection), ignorant.update(detection)
+        if t == 12:
+            assert uncut[0].motion == "approaching" and uncut[0].ttc_frames is not None, "what the edge rule prevents"
+        assert cut[0].ttc_frames is None and cut[0].motion in ("", "crossing")
+    assert cut[0].motion == "crossing" and abs(cut[0].expansion) < 0.002 and cut[0].velocity > 2
+
+
 def test_tracks_are_snapshots_and_one_to_one():
     tracker = make_tracker()
     first = tracker.update([box(0), box(200)])

@@ -59,7 +59,8 @@ class HostStages:
         cell = params.block_size * params.scale
         self._trackers = [
             Tracker(cell=cell, confirm_hits=preset.confirm_hits, confirm_window=preset.confirm_window,
-                    max_misses=preset.max_misses, min_iou=preset.min_iou, fps=fps)
+                    max_misses=preset.max_misses, min_iou=preset.min_iou, fps=fps,
+                    extent=geometry.grid_width * cell)
             for _ in range(streams)] if preset.tracking else None
         self._filters = [
             SteeringFilter(hold=preset.hold, path_width=path_width, margin=margin, stop_ttc_s=preset.stop_ttc_s,

@@ -6,7 +6,10 @@ by the overlap of each track's predicted box, one to one
 width follow a constant-velocity Kalman filter each, so a track knows its
 velocity across the image and how fast it grows; growth gives the time to
 contact, ``width / (d width / dt)`` (an object approaching at constant speed
-doubles its width when half its distance is left). A track is *confirmed*
+doubles its width when half its distance is left). A box cut by the frame's
+left or right edge (a walker entering or leaving the view) grows and shrinks
+without coming nearer: its width is not measured until the box is whole,
+and then from afresh. A track is *confirmed*
 after ``confirm_hits`` detections within its last ``confirm_window`` frames,
 and kept (predicted forward) through up to ``max_misses`` frames without one.
 """
@@ -98,7 +101,8 @@ class Track:
     velocity : float
         Centre column's speed across the image, input pixels per frame (positive to the right).
     expansion : float
-        Relative growth of the width per frame (positive: growing, approaching).
+        Relative growth of the width per frame (positive: growing, approaching); 0 until the
+        track's width has been measured in ``confirm_hits`` frames on a box the frame's edges do not cut.
     ttc_frames, ttc_s : float or None
         Time to contact from the growth, in frames and (when the frame rate is known) seconds;
         ``None`` unless the track grows measurably.
@@ -139,6 +143,7 @@ class _State:
     recent: deque = field(default_factory=deque)
     age: int = 0
     hits: int = 1
+    widths: int = 0  # width measurements on whole boxes since the width filter (re)started
     misses: int = 0
     confirmed: bool = False
 
@@ -159,11 +164,16 @@ class Tracker:
         Overlap a detection needs with a track's predicted box to continue it.
     fps : float or None
         Frame rate, for times to contact in seconds.
+    extent : int or None
+        Input-pixel column where the block grid ends: a box reaching column 0
+        or ``extent`` is cut by the frame, and its width says nothing of its
+        distance. ``None``: no box is taken as cut.
     """
 
     def __init__(self, *, cell: int, confirm_hits: int, confirm_window: int, max_misses: int,
-                 min_iou: float, fps: float | None):
+                 min_iou: float, fps: float | None, extent: int | None = None):
         self.cell = cell
+        self.extent = extent
         self.confirm_hits = confirm_hits
         self.confirm_window = confirm_window
         self.max_misses = max_misses
@@ -209,11 +219,19 @@ class Tracker:
         half = self.cell / 2
         state = _State(self._next_id, detection,
                        centre=_ConstantVelocity(detection.center_x, measurement_sd=half, acceleration_sd=half / 4),
-                       width=_ConstantVelocity(detection.width, measurement_sd=self.cell, acceleration_sd=half / 8))
+                       width=self._width_filter(detection))
+        state.widths = 0 if self._cut(detection) else 1
         state.recent.append(True)
         state.confirmed = self.confirm_hits <= 1
         self._next_id += 1
         return state
+
+    def _width_filter(self, detection: Obstacle) -> _ConstantVelocity:
+        half = self.cell / 2
+        return _ConstantVelocity(detection.width, measurement_sd=self.cell, acceleration_sd=half / 8)
+
+    def _cut(self, detection: Obstacle) -> bool:
+        return self.extent is not None and (detection.x0 <= 0 or detection.x1 >= self.extent)
 
     def _predict(self, state: _State) -> Obstacle:
         """Advance the filters one frame; the box they predict, for association and for a frame without detection.
@@ -237,7 +255,14 @@ class Tracker:
 
     def _correct(self, state: _State, detection: Obstacle) -> None:
         state.centre.update(detection.center_x)
-        state.width.update(detection.width)
+        if self._cut(detection):
+            state.widths = 0
+        elif state.widths == 0:
+            state.width = self._width_filter(detection)  # the first whole box: its growth is measured from here
+            state.widths = 1
+        else:
+            state.width.update(detection.width)
+            state.widths += 1
         state.hits += 1
         state.misses = 0
         state.recent.append(True)
@@ -246,8 +271,8 @@ class Tracker:
     def _snapshot(self, state: _State) -> Track:
         width = max(state.width.value, 1.0)
         velocity = state.centre.rate
-        expansion = state.width.rate / width
-        grows = expansion > MIN_EXPANSION and state.hits >= self.confirm_hits
+        expansion = state.width.rate / width if state.widths >= self.confirm_hits else 0.0
+        grows = expansion > MIN_EXPANSION
         ttc_frames = 1.0 / expansion if grows else None
         ttc_s = ttc_frames / self.fps if grows and self.fps else None
         lateral = abs(velocity) / width
