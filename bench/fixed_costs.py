@@ -119,8 +119,8 @@ def _stage_times(detector: bbme.Detector, out) -> dict:
                                max_terms=p.fit_terms)
         times["fit"], t = clock() - t, clock()
         mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads, min_residual=p.min_residual)
-        projection = mask.sum(axis=0).astype(np.int32)
-        top, bottom = reference.column_extents(mask)
+        mask.sum(axis=0).astype(np.int32)  # the Result's projection and column extents, as the detector makes them
+        reference.column_extents(mask)
         times["moving"], t = clock() - t, clock()
         detections = moving_regions(mask, block_size=g.block_size, scale=g.scale, min_blocks=p.min_region_blocks,
                                     bridge=p.region_bridge)
