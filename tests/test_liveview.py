@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import bbme
-from bbme.liveview import LiveView, parse_address, start_live_view
+from bbme.liveview import parse_address, start_live_view
 from bbme.render import panel_shape
 from bbme.records import frame_record
 from bbme.synthetic import SyntheticClip
