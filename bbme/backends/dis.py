@@ -44,7 +44,8 @@ import numpy as np
 
 from .. import reference
 from ..result import StepOutputs
-from .base import Backend, BackendUnavailableError, Stream
+from .base import Stream
+from .host_opencv import HostOpenCVBackend
 from .stereobm import _block_cost
 
 __all__ = ["DISBackend", "DISStream", "flow_to_motion", "MIN_SIDE"]
@@ -155,33 +156,11 @@ class DISStream(Stream):
         return {"device": 0, "host": self.batch * per_stream}
 
 
-class DISBackend(Backend):
+class DISBackend(HostOpenCVBackend):
     """OpenCV's DIS optical flow on the host CPU, feeding the paper's rule, for comparison."""
 
     family = "opencv-dis"
     exact = False
-    comparison = True
     VARIANTS = {"ultrafast": "bbme.backends.dis:DISStream"}
-
-    @classmethod
-    def probe(cls):
-        try:
-            import cv2
-        except ImportError as exc:
-            return [], {"opencv-dis": f"OpenCV is not importable ({exc}); install opencv-python-headless"}
-        if not hasattr(cv2, "DISOpticalFlow_create"):
-            return [], {"opencv-dis": f"this OpenCV {cv2.__version__} build has no DISOpticalFlow (video)"}
-        return ["opencv-dis"], {}
-
-    @classmethod
-    def open(cls, name):
-        if name != "opencv-dis":
-            raise ValueError(f"backend 'opencv-dis' takes no device, got {name!r}")
-        names, reasons = cls.probe()
-        if not names:
-            raise BackendUnavailableError(reasons["opencv-dis"])
-        import cv2
-
-        return cls("opencv-dis", kind="cpu",
-                   description=f"OpenCV {cv2.__version__} DIS optical flow (ultrafast) on the host "
-                               f"({cv2.getNumThreads()} threads)")
+    engine = "DIS optical flow (ultrafast)"
+    needs = ("DISOpticalFlow_create", "DISOpticalFlow (video)")

@@ -40,7 +40,8 @@ import numpy as np
 
 from .. import reference
 from ..result import StepOutputs
-from .base import Backend, BackendUnavailableError, Stream
+from .base import Stream
+from .host_opencv import HostOpenCVBackend
 
 __all__ = ["OpenCVSADBackend", "OpenCVSADStream", "block_sums", "sad_search"]
 
@@ -244,30 +245,9 @@ class OpenCVSADStream(Stream):
         return {"device": 0, "host": self._sads.nbytes + self.batch * (2 * proc + grid * (4 + 4 + 1 + 1))}
 
 
-class OpenCVSADBackend(Backend):
+class OpenCVSADBackend(HostOpenCVBackend):
     """The reference's block search from OpenCV primitives on the host CPU, for comparison."""
 
     family = "opencv-sad"
-    comparison = True
     VARIANTS = {"sad": "bbme.backends.sad:OpenCVSADStream"}
-
-    @classmethod
-    def probe(cls):
-        try:
-            import cv2
-        except ImportError as exc:
-            return [], {"opencv-sad": f"OpenCV is not importable ({exc}); install opencv-python-headless"}
-        return ["opencv-sad"], {}
-
-    @classmethod
-    def open(cls, name):
-        if name != "opencv-sad":
-            raise ValueError(f"backend 'opencv-sad' takes no device, got {name!r}")
-        names, reasons = cls.probe()
-        if not names:
-            raise BackendUnavailableError(reasons["opencv-sad"])
-        import cv2
-
-        return cls("opencv-sad", kind="cpu",
-                   description=f"OpenCV {cv2.__version__} absdiff + integral block SAD search on the host "
-                               f"({cv2.getNumThreads()} threads)")
+    engine = "absdiff + integral block SAD search"

@@ -56,7 +56,8 @@ import numpy as np
 
 from .. import reference
 from ..result import StepOutputs
-from .base import Backend, BackendUnavailableError, Stream
+from .base import Stream
+from .host_opencv import HostOpenCVBackend
 
 __all__ = ["StereoBMBackend", "StereoBMStream", "stereobm_settings", "disparity_to_motion"]
 
@@ -238,32 +239,11 @@ class StereoBMStream(Stream):
         return {"device": 0, "host": self.batch * per_stream}
 
 
-class StereoBMBackend(Backend):
+class StereoBMBackend(HostOpenCVBackend):
     """OpenCV's StereoBM doing the block search on the host CPU, for comparison."""
 
     family = "opencv-stereobm"
     exact = False
-    comparison = True
     VARIANTS = {"stereobm": "bbme.backends.stereobm:StereoBMStream"}
-
-    @classmethod
-    def probe(cls):
-        try:
-            import cv2
-        except ImportError as exc:
-            return [], {"opencv-stereobm": f"OpenCV is not importable ({exc}); install opencv-python-headless"}
-        if not hasattr(cv2, "StereoBM_create"):
-            return [], {"opencv-stereobm": f"this OpenCV {cv2.__version__} build has no StereoBM (calib3d)"}
-        return ["opencv-stereobm"], {}
-
-    @classmethod
-    def open(cls, name):
-        if name != "opencv-stereobm":
-            raise ValueError(f"backend 'opencv-stereobm' takes no device, got {name!r}")
-        names, reasons = cls.probe()
-        if not names:
-            raise BackendUnavailableError(reasons["opencv-stereobm"])
-        import cv2
-
-        return cls("opencv-stereobm", kind="cpu",
-                   description=f"OpenCV {cv2.__version__} StereoBM on the host ({cv2.getNumThreads()} threads)")
+    engine = "StereoBM"
+    needs = ("StereoBM_create", "StereoBM (calib3d)")
