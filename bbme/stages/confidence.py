@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..params import Geometry
@@ -9,6 +11,7 @@ from ..params import Geometry
 __all__ = ["searchable_range", "confident_blocks"]
 
 
+@lru_cache(maxsize=64)
 def searchable_range(geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
     """The motions each block column can be given: candidates inside the previous frame.
 
@@ -18,11 +21,14 @@ def searchable_range(geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
         Block column ``bx`` (left edge ``x0 = bx * S``) searches motions
         ``lowest[bx] .. highest[bx]``: ``m <= x0`` keeps the candidate's left
         edge ``x0 - m`` inside the frame, ``m >= x0 + S - w`` its right edge.
+        Read-only: one pair per geometry is kept.
     """
     g = geometry
     x0 = np.arange(g.grid_width, dtype=np.int64) * g.block_size
     highest = np.minimum(g.search_range, x0)
     lowest = -np.minimum(g.search_range, g.proc_width - g.block_size - x0)
+    for limits in (lowest, highest):
+        limits.setflags(write=False)
     return lowest, highest
 
 
