@@ -146,6 +146,10 @@ def test_auto_says_which_and_warns_on_cpu():
         assert note is None
     else:
         assert note and "CPU" in note and backend.name in note
+        # One line, each GPU backend's reason cut to its first clause (`bbme backends` gives them whole).
+        assert "\n" not in note and all(why.split(" (")[0].split("; ")[0] in note
+                                        for name, why in bbme.unavailable().items()
+                                        if name.split(":")[0] in ("warp", "opencl"))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         det = bbme.Detector()

@@ -8,6 +8,7 @@ stays light and a missing optional package only affects its own family.
 from __future__ import annotations
 
 import logging
+import re
 import warnings
 from functools import lru_cache
 
@@ -89,6 +90,11 @@ AUTO_PREFERENCE: dict[str, tuple[str, ...]] = {
 }
 
 
+def _first_clause(reason: str) -> str:
+    """A reason's first clause, for a one-line note (``bbme backends`` gives it whole)."""
+    return re.split(r" \(|; ", reason, maxsplit=1)[0]
+
+
 def resolve(name: str = "auto") -> tuple[Backend, str | None]:
     """Turn a ``backend=`` value into a backend.
 
@@ -108,7 +114,7 @@ def resolve(name: str = "auto") -> tuple[Backend, str | None]:
     note = None
     if chosen.kind != "gpu":
         gpu_families = {f for families in AUTO_PREFERENCE.values() for f in families}
-        why = "; ".join(f"{k}: {v}" for k, v in unavailable().items()
+        why = "; ".join(f"{k}: {_first_clause(v)}" for k, v in unavailable().items()
                         if k.split(":", 1)[0] in gpu_families) or "no GPU device was found"
         note = f"bbme: backend='auto' found no GPU and runs on the CPU with {chosen.name!r} ({why})"
     log.info("bbme: backend='auto' chose %s (%s)", chosen.name, chosen.description)
