@@ -228,7 +228,9 @@ class Detector(_StreamingBase):
     search_range : int, keyword-only
         R, the horizontal search range -R..R (default 16).
     scale : int, keyword-only
-        Integer downscale factor before matching (default 2).
+        Integer downscale factor before matching; 0 (the default) chooses it
+        from the frame's width: the largest that keeps at least 320 pixels
+        across (2 for 640x480, the paper's setting; 1 below 640 pixels wide).
     min_column_blocks : int, keyword-only
         Masked blocks a block column needs to count as obstacle (default 3).
     backend : str, keyword-only
@@ -270,7 +272,7 @@ class Detector(_StreamingBase):
     backend reads in place (docs/FRAMES.md).
     """
 
-    def __init__(self, *, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 2,
+    def __init__(self, *, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 0,
                  min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0,
                  fallback: str | None = None):
@@ -361,7 +363,7 @@ class BatchDetector(_StreamingBase):
     """
 
     def __init__(self, *, streams: int, preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16,
-                 scale: int = 2, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
+                 scale: int = 0, min_column_blocks: int = 3, backend: str = "auto", variant: str | None = None,
                  maps: bool = True, fps: float | None = None, path_width: float = 0.3, margin: float = 0.0,
                  fallback: str | None = None):
         streams = check_int("streams", streams, minimum=1)

@@ -12,12 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Params", "Geometry", "check_int", "check_frame", "check_grey"]
+__all__ = ["Params", "Geometry", "AUTO_SCALE", "PROCESSED_WIDTH", "auto_scale", "check_int", "check_frame",
+           "check_grey"]
 
 # SAD of one block must fit int32: 255 * S * S < 2**31.
 MAX_BLOCK_SIZE = 2048
 MAX_SEARCH_RANGE = 4096
 MAX_SCALE = 64
+#: ``scale=AUTO_SCALE``: the scale is chosen from the frame's width (:func:`auto_scale`).
+AUTO_SCALE = 0
+#: The processed width the pixel settings are made for: the paper's 640 x 480 camera at scale 2. Block
+#: size, search range and the default preset's pixel thresholds then mean about the same angles of view
+#: whatever the camera's resolution, and no camera is processed more coarsely than the paper's.
+PROCESSED_WIDTH = 320
 
 
 def check_int(name: str, value, *, minimum: int, maximum: int | None = None) -> int:
@@ -38,6 +45,14 @@ def check_int(name: str, value, *, minimum: int, maximum: int | None = None) -> 
     return value
 
 
+def auto_scale(width: int) -> int:
+    """The largest integer downscale that keeps a frame ``width`` pixels wide at least :data:`PROCESSED_WIDTH` wide.
+
+    640 -> 2 (the paper's setting), 854 -> 2, 1280 -> 4, 1920 -> 6; 1 below 640 pixels.
+    """
+    return max(1, int(width) // PROCESSED_WIDTH)
+
+
 @dataclass(frozen=True)
 class Params:
     """The detector's settings, validated on construction.
@@ -50,8 +65,10 @@ class Params:
         R: horizontal offsets -R..R are searched (default 16). 0 is allowed:
         every motion is then 0.
     scale : int
-        Integer downscale factor applied before matching (default 2, the
-        paper's 640x480 -> 320x240).
+        Integer downscale factor applied before matching; :data:`AUTO_SCALE`
+        (0, the default) chooses it from the frame's width
+        (:func:`auto_scale`: the largest that keeps 320 processed pixels
+        across, 2 for the paper's 640x480 -> 320x240, 1 below 640 pixels).
     min_column_blocks : int
         A block column is part of an obstacle when at least this many of its
         blocks are masked (default 3: a person close enough to matter spans
@@ -60,29 +77,30 @@ class Params:
 
     block_size: int = 8
     search_range: int = 16
-    scale: int = 2
+    scale: int = AUTO_SCALE
     min_column_blocks: int = 3
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "block_size", check_int("block_size", self.block_size, minimum=1, maximum=MAX_BLOCK_SIZE))
         object.__setattr__(self, "search_range", check_int("search_range", self.search_range, minimum=0, maximum=MAX_SEARCH_RANGE))
-        object.__setattr__(self, "scale", check_int("scale", self.scale, minimum=1, maximum=MAX_SCALE))
+        object.__setattr__(self, "scale", check_int("scale", self.scale, minimum=0, maximum=MAX_SCALE))
         object.__setattr__(self, "min_column_blocks", check_int("min_column_blocks", self.min_column_blocks, minimum=1))
 
     def geometry(self, frame_shape: tuple[int, ...]) -> "Geometry":
         """The geometry of frames of ``frame_shape`` (H, W) or (H, W, 3)."""
         height, width = int(frame_shape[0]), int(frame_shape[1])
         channels = 1 if len(frame_shape) == 2 else int(frame_shape[2])
-        proc_h, proc_w = height // self.scale, width // self.scale
+        scale = self.scale or auto_scale(width)
+        proc_h, proc_w = height // scale, width // scale
         s = self.block_size
         if proc_h < s or proc_w < s:
             raise ValueError(
                 f"frame must hold at least one {s}x{s} block after downscaling by "
-                f"scale={self.scale} (at least {s * self.scale}x{s * self.scale} pixels, "
+                f"scale={scale} (at least {s * scale}x{s * scale} pixels, "
                 f"height x width), got {height}x{width}"
             )
         return Geometry(
-            height=height, width=width, channels=channels, scale=self.scale,
+            height=height, width=width, channels=channels, scale=scale,
             proc_height=proc_h, proc_width=proc_w, block_size=s,
             search_range=self.search_range, grid_height=proc_h // s, grid_width=proc_w // s,
         )

@@ -274,7 +274,8 @@ def panels(frame: np.ndarray, result: Result, params: Params, steering: Steering
     height, width = image.shape[:2]
     shape = panel_shape(image.shape, tile_width)
     tile = (shape[1] // 3, shape[0] // 2)
-    cell = params.block_size * params.scale
+    geometry = params.geometry(image.shape)
+    cell = geometry.block_size * geometry.scale
     motion_map = _grid_to_frame(result.motion_image, (height, width), cell)
     mask_map = _grid_to_frame(result.mask.astype(np.uint8) * 255, (height, width), cell)
     if result.valid is None:

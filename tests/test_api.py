@@ -20,7 +20,8 @@ from bbme.synthetic import SyntheticClip
     ("block_size", True, TypeError, ["block_size", "bool"]),
     ("search_range", -1, ValueError, ["search_range", ">= 0", "-1"]),
     ("search_range", 2.5, TypeError, ["search_range", "float"]),
-    ("scale", 0, ValueError, ["scale", ">= 1"]),
+    ("scale", -1, ValueError, ["scale", ">= 0", "-1"]),
+    ("scale", 65, ValueError, ["scale", "<= 64", "65"]),
     ("scale", None, TypeError, ["scale", "NoneType"]),
     ("min_column_blocks", 0, ValueError, ["min_column_blocks"]),
 ])
@@ -29,6 +30,15 @@ def test_bad_parameters(name, value, error, words):
         bbme.Detector(backend="numpy", **{name: value})
     for word in words:
         assert word in str(info.value)
+
+
+@pytest.mark.parametrize("width, scale", [(640, 2), (360, 1), (639, 1), (854, 2), (959, 2), (960, 3), (1280, 4),
+                                          (1920, 6), (100, 1)])
+def test_the_default_scale_keeps_320_pixels_across(width, scale):
+    assert bbme.Params().scale == bbme.params.AUTO_SCALE
+    geometry = bbme.Params().geometry((240, width, 3))
+    assert geometry.scale == scale == bbme.params.auto_scale(width)
+    assert bbme.Params(scale=5).geometry((240, width)).scale == 5, "an explicit scale is kept"
 
 
 def test_numpy_integer_parameters_are_accepted():
@@ -59,7 +69,8 @@ def test_bad_variant():
     (np.zeros((48, 64, 2), np.uint8), ValueError, ["frame", "3 channels", "(48, 64, 2)"]),
     (np.zeros(64, np.uint8), ValueError, ["frame", "2-dimensional", "1 dimensions"]),
     ("frame.png", TypeError, ["frame", "numpy.ndarray", "str"]),
-    (np.zeros((15, 200), np.uint8), ValueError, ["frame", "8x8 block", "scale=2", "15x200"]),
+    (np.zeros((7, 200), np.uint8), ValueError, ["frame", "8x8 block", "scale=1", "7x200"]),
+    (np.zeros((15, 700), np.uint8), ValueError, ["frame", "8x8 block", "scale=2", "15x700"]),
 ])
 def test_bad_frames(frame, error, words):
     det = bbme.Detector(backend="numpy")

@@ -89,8 +89,8 @@ def detect(*args):
                           capture_output=True, text=True, timeout=180)
 
 
-def expected(frames):
-    det = bbme.Detector(backend="numpy", maps=False)
+def expected(frames, fps):
+    det = bbme.Detector(backend="numpy", maps=False, fps=fps)
     out = []
     for frame in frames:
         result = det.process(frame)
@@ -103,9 +103,11 @@ def expected(frames):
 def check(run, frames, *, stamps=None):
     assert run.returncode == 0, run.stderr
     records = [json.loads(line) for line in run.stdout.splitlines()]
-    want = expected(frames)
-    assert [{k: r[k] for k in want[0]} for r in records] == want
     stamps = stamps or [T0 + i * PERIOD for i in range(len(frames))]
+    # The frame rate the bag's stamps give (the source's own rule), which sets the detector's time baseline.
+    fps = round((len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9), 3)
+    want = expected(frames, fps)
+    assert [{k: r[k] for k in want[0]} for r in records] == want
     assert [r["stamp_ns"] for r in records] == stamps[1:]
 
 

@@ -226,7 +226,7 @@ def bad_inputs(tmp_path):
     tiny = tmp_path / "tiny"
     tiny.mkdir()
     for i in range(3):
-        cv2.imwrite(str(tiny / f"{i}.png"), np.full((8, 8, 3), 40 * i, np.uint8))
+        cv2.imwrite(str(tiny / f"{i}.png"), np.full((6, 8, 3), 40 * i, np.uint8))
     single = tmp_path / "single"
     single.mkdir()
     cv2.imwrite(str(single / "0.png"), np.zeros((64, 64, 3), np.uint8))

@@ -58,7 +58,7 @@ def test_flow_to_motion_rounds_the_block_mean_and_clips_to_inside_candidates():
 
 
 def test_stream_runs_the_detector_and_rejects_tiny_frames():
-    det = bbme.Detector(backend="opencv-dis", maps=True)
+    det = bbme.Detector(backend="opencv-dis", maps=True, scale=2)
     clip = SyntheticClip(3, height=120, width=160)
     results = [det.process(frame) for frame in clip]
     assert results[0] is None and results[2].motion.shape == (7, 10)

@@ -257,7 +257,10 @@ def test_a_bag_is_a_recording(tmp_path):
     assert report.processed == [recording_id(bag)] and report.rows[0]["kind"] == "bag"
     lines = read_lines(tmp_path / "out" / "recordings" / f"{recording_id(bag)}.jsonl")
     assert [line["frame"] for line in lines] == list(range(1, 8))
-    assert [line["obstacles"] for line in lines] == [e["obstacles"] for e in expected_lines(frames, backend="numpy")]
+    from test_bags import PERIOD
+    fps = round(1e9 / PERIOD, 3)  # the frame rate of the bag's stamps sets the detector's time baseline
+    assert [line["obstacles"] for line in lines] == [e["obstacles"] for e in expected_lines(frames, backend="numpy",
+                                                                                             fps=fps)]
     assert all(line["stamp_ns"] is not None for line in lines)
 
 

@@ -378,7 +378,8 @@ def test_panels_layout(detected):
     tile_h, tile_w = 120, 160
     # (d) binary mask, bottom-left: white where a block is masked, black where not (below the caption).
     mask_tile = image[tile_h:, :tile_w]
-    cell = params.block_size * params.scale * tile_w / frame.shape[1]
+    geometry = params.geometry(frame.shape)
+    cell = geometry.block_size * geometry.scale * tile_w / frame.shape[1]
     rows, cols = np.nonzero(result.mask)
     unmasked = np.argwhere(~result.mask)
     for (r, c), want in ((rows[len(rows) // 2], cols[len(cols) // 2]), 255), (tuple(unmasked[-1]), 0):

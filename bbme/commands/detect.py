@@ -94,7 +94,9 @@ def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--block-size", type=int, default=8, metavar="S", help="block side in processed pixels (8)")
     group.add_argument("--search-range", type=int, default=16, metavar="R",
                        help="horizontal search range -R..R in processed pixels (16)")
-    group.add_argument("--scale", type=int, default=2, help="integer downscale factor before matching (2)")
+    group.add_argument("--scale", type=int, default=0,
+                       help="integer downscale factor before matching (0: the largest that keeps 320 px across; "
+                            "2 for 640x480)")
     group.add_argument("--min-column-blocks", type=int, default=3, metavar="N",
                        help="masked blocks a block column needs to count as obstacle (3)")
     group = parser.add_argument_group(f"steering (the rule: {shipped_doc('STEERING.md')})")

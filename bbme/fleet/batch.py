@@ -184,7 +184,7 @@ def _overall(rows: list[dict]) -> dict | None:
 def run_batch(inputs, out_dir, *, engine: str = "local", backend: str = "auto", devices=None,
               workers: int | None = None, address: str | None = None, num_cpus: int | None = None,
               split_every: int | None = None, retries: int = 2, table: str = "csv", topic: str | None = None,
-              preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 2,
+              preset=DEFAULT_PRESET, block_size: int = 8, search_range: int = 16, scale: int = 0,
               min_column_blocks: int = 3, variant: str | None = None, fallback: str | None = None,
               path_width: float = 0.3, margin: float = 0.0, progress: bool = False,
               log: Callable[[str], None] | None = None, on_event: Callable[[Event], None] | None = None

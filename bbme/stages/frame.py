@@ -56,7 +56,7 @@ class HostStages:
                  path_width: float, margin: float):
         self.preset, self.params, self.geometry = preset, params, geometry
         self.path_width, self.margin = path_width, margin
-        cell = params.block_size * params.scale
+        cell = geometry.block_size * geometry.scale
         self._trackers = [
             Tracker(cell=cell, confirm_hits=preset.confirm_hits, confirm_window=preset.confirm_window,
                     max_misses=preset.max_misses, min_iou=preset.min_iou, fps=fps,
