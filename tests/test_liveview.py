@@ -186,7 +186,8 @@ def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
         for frame in SyntheticClip(40, height=240, width=320, seed=7):
             writer.write(frame)
     js = tmp_path / "frames.jsonl"
-    # Scale 2: the clip's walkers then change the decision within its 40 frames.
+    # Scale 2: the decision then changes halfway through the clip (at full size, at frame 7: often before the
+    # page has loaded).
     run = subprocess.Popen([sys.executable, "-m", "bbme", "detect", str(clip), "--backend", "numpy", "--realtime",
                             "--scale", "2", "--serve", "127.0.0.1:0", "-j", str(js), "-q"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
