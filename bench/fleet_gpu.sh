@@ -10,11 +10,7 @@
 # over 1, 2 and all GPUs. Everything is written under $OUT (default ./gpu-out); commit fleet-gpu.md and
 # fleet-gpu.json as bench/results/DATE-CARDxCOUNT-fleet.{md,json}.
 set -uo pipefail
-OUT=${OUT:-gpu-out}
-mkdir -p "$OUT"
-export PYTHONUNBUFFERED=1
-python3 -m pip install -q --no-deps --no-build-isolation -e . >"$OUT/install.log" 2>&1 \
-  || { cat "$OUT/install.log"; exit 1; }
+source "$(dirname "$0")/gpu_setup.sh"
 {
   date -u
   nvidia-smi --query-gpu=index,name,memory.total,driver_version --format=csv

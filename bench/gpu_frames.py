@@ -147,22 +147,19 @@ def bandwidth(frame_bytes: int) -> dict:
     pinned = wp.zeros(size, dtype=wp.uint8, device="cpu", pinned=True)
     pageable = wp.array(np.ones(size, np.uint8), dtype=wp.uint8, device="cpu")
     target = wp.zeros(size, dtype=wp.uint8, device=device)
-    out = {"bytes": size, "frame_bytes": frame_bytes}
-    for name, source in (("h2d_pinned_GBps", pinned), ("h2d_pageable_GBps", pageable)):
-        wp.copy(target, source)
+
+    def rate(destination, source) -> float:
+        """GB/s of ten copies of ``size`` bytes, after one untimed."""
+        wp.copy(destination, source)
         wp.synchronize_device(device)
         tick = time.perf_counter()
         for _ in range(10):
-            wp.copy(target, source)
+            wp.copy(destination, source)
         wp.synchronize_device(device)
-        out[name] = 10 * size / (time.perf_counter() - tick) / 1e9
-    wp.copy(pinned, target)
-    wp.synchronize_device(device)
-    tick = time.perf_counter()
-    for _ in range(10):
-        wp.copy(pinned, target)
-    wp.synchronize_device(device)
-    out["d2h_pinned_GBps"] = 10 * size / (time.perf_counter() - tick) / 1e9
+        return 10 * size / (time.perf_counter() - tick) / 1e9
+
+    out = {"bytes": size, "frame_bytes": frame_bytes, "h2d_pinned_GBps": rate(target, pinned),
+           "h2d_pageable_GBps": rate(target, pageable), "d2h_pinned_GBps": rate(pinned, target)}
     copier = ParallelCopy()
     source, view = np.ones(frame_bytes, np.uint8).reshape(-1, 1920 * 3), pinned.numpy()[:frame_bytes].reshape(-1, 1920 * 3)
     copier.copy(view, source)

@@ -12,11 +12,7 @@
 # frames-tests.txt, gpu-frames.json, gpu-frames.txt.
 set -uo pipefail
 what=${1:-all}
-OUT=${OUT:-gpu-out}
-mkdir -p "$OUT"
-export PYTHONUNBUFFERED=1
-python3 -m pip install -q --no-deps --no-build-isolation -e . >"$OUT/install.log" 2>&1 \
-  || { cat "$OUT/install.log"; exit 1; }
+source "$(dirname "$0")/gpu_setup.sh"
 
 {
   date -u

@@ -15,11 +15,7 @@
 # summary.txt, the short table printed last (bench/gpu_summary.py).
 set -uo pipefail
 what=${1:-all}
-OUT=${OUT:-gpu-out}
-mkdir -p "$OUT"
-export PYTHONUNBUFFERED=1
-python3 -m pip install -q --no-deps --no-build-isolation -e . >"$OUT/install.log" 2>&1 \
-  || { cat "$OUT/install.log"; exit 1; }
+source "$(dirname "$0")/gpu_setup.sh"
 
 {
   date -u

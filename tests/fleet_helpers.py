@@ -32,15 +32,10 @@ def write_video(path: Path, frames, *, fps: float = 20.0) -> Path:
 
 
 def decoded(path: Path) -> list:
-    capture = cv2.VideoCapture(str(path))
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
-    capture.release()
-    return frames
+    """The frames of a written video as this process decodes them (:func:`conftest.read_video`)."""
+    from conftest import read_video
+
+    return read_video(path)
 
 
 def write_images(folder: Path, frames) -> Path:

@@ -428,10 +428,7 @@ class OpenCLStream(Stream):
             self._overlapped = OverlappedCopies(self)
         self._submitting = True
         try:
-            if isinstance(frames, Frames):
-                self.upload_frames(frames)
-            else:
-                self.upload(frames)
+            self.upload(frames)  # Frames of any kind go on to upload_frames
             self.preprocess()
             self._overlapped.input_consumed()
             if not self.primed:

@@ -348,10 +348,7 @@ class WarpStream(Stream):
             super().submit(frames, maps=maps)
             return
         self._check_open()
-        if isinstance(frames, Frames):
-            self.upload_frames(frames)
-        else:
-            self.upload(frames)
+        self.upload(frames)  # Frames of any kind go on to upload_frames
         self.preprocess()
         if not self.primed:
             self.advance()
