@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg.lapack import dgesv
 
 __all__ = ["TERMS", "BackgroundModel", "fit_background"]
 
@@ -117,6 +116,8 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     -------
     BackgroundModel or None
     """
+    from scipy.linalg.lapack import dgesv  # here, not at import: scipy.linalg adds 40 ms to ``import bbme``
+
     design = _design(*motion.shape)
     used = confident.ravel()
     count = int(np.count_nonzero(used))
