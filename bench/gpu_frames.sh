@@ -13,27 +13,7 @@
 set -uo pipefail
 what=${1:-all}
 source "$(dirname "$0")/gpu_setup.sh"
-
-{
-  date -u
-  nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm,pcie.link.gen.max,pcie.link.width.max \
-    --format=csv
-  python3 - <<'PY'
-import platform, numpy, cv2
-import bbme
-print("python", platform.python_version(), "| numpy", numpy.__version__, "| opencv", cv2.__version__)
-for mod in ("warp", "pyopencl", "cupy", "torch", "numba", "PyNvVideoCodec"):
-    try:
-        m = __import__(mod)
-        extra = f" (CUDA {m.version.cuda}, available {m.cuda.is_available()})" if mod == "torch" else ""
-        print(mod, getattr(m, "__version__", "?") + extra)
-    except Exception as exc:
-        print(mod, "unavailable:", exc)
-print("backends:", bbme.backends())
-for name, why in bbme.unavailable().items():
-    print("  unavailable", name, "-", why)
-PY
-} 2>&1 | tee "$OUT/machine.txt"
+record_machine warp pyopencl cupy torch numba PyNvVideoCodec
 
 status=0
 if [ "$what" = tests ] || [ "$what" = all ]; then

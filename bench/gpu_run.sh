@@ -16,25 +16,7 @@
 set -uo pipefail
 what=${1:-all}
 source "$(dirname "$0")/gpu_setup.sh"
-
-{
-  date -u
-  nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm,pcie.link.gen.max,pcie.link.width.max \
-    --format=csv
-  python3 - <<'PY'
-import platform, numpy, cv2
-import bbme
-print("python", platform.python_version(), "| numpy", numpy.__version__, "| opencv", cv2.__version__)
-for mod in ("warp", "pyopencl"):
-    try:
-        print(mod, __import__(mod).__version__)
-    except Exception as exc:
-        print(mod, "unavailable:", exc)
-print("backends:", bbme.backends())
-for name, why in bbme.unavailable().items():
-    print("  unavailable", name, "-", why)
-PY
-} 2>&1 | tee "$OUT/machine.txt"
+record_machine warp pyopencl
 
 status=0
 if [ "$what" = tests ] || [ "$what" = all ]; then

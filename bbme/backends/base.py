@@ -29,7 +29,7 @@ from __future__ import annotations
 import importlib
 from abc import ABC, abstractmethod
 from collections import deque
-from typing import ClassVar, Mapping
+from typing import Callable, ClassVar, Mapping
 
 import numpy as np
 
@@ -189,6 +189,21 @@ class Stream(ABC):
         frame's transfers with the previous frame's work override both.
         """
         self._pending.append(self.run(frames, maps=maps))
+
+    def _queue_search(self, start_download: Callable[[], object]) -> None:
+        """For a submitting stream, after a frame's preprocessing: on the first frame only keep it as
+        the previous one; on later frames search and reduce, then queue what ``start_download()``
+        returns (what the stream's :meth:`collect` waits on); ``None`` is queued for the first frame."""
+        if not self.primed:
+            self.advance()
+            self.primed = True
+            self._pending.append(None)
+            return
+        self.match()
+        self.reduce()
+        ticket = start_download()
+        self.advance()
+        self._pending.append(ticket)
 
     def collect(self) -> list[StepOutputs] | None:
         """The outputs of the oldest frame submitted and not yet collected (``None`` for the very first),

@@ -431,16 +431,7 @@ class OpenCLStream(Stream):
             self.upload(frames)  # Frames of any kind go on to upload_frames
             self.preprocess()
             self._overlapped.input_consumed()
-            if not self.primed:
-                self.advance()
-                self.primed = True
-                self._pending.append(None)
-                return
-            self.match()
-            self.reduce()
-            ticket = (maps, *self._overlapped.start_download(with_maps=maps or self.confidence))
-            self.advance()
-            self._pending.append(ticket)
+            self._queue_search(lambda: (maps, *self._overlapped.start_download(with_maps=maps or self.confidence)))
         finally:
             self._submitting = False
 

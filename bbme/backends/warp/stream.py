@@ -350,16 +350,7 @@ class WarpStream(Stream):
         self._check_open()
         self.upload(frames)  # Frames of any kind go on to upload_frames
         self.preprocess()
-        if not self.primed:
-            self.advance()
-            self.primed = True
-            self._pending.append(None)
-            return
-        self.match()
-        self.reduce()
-        ticket = self._start_download(maps)
-        self.advance()
-        self._pending.append(ticket)
+        self._queue_search(lambda: self._start_download(maps))
 
     def collect(self) -> list[StepOutputs] | None:
         if not self.is_cuda:
