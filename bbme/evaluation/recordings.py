@@ -37,7 +37,7 @@ from .labels import derive_labels
 from .sequence import Sequence
 
 __all__ = ["DEFAULT_FPS", "VIDEO_SUFFIXES", "load_sequence", "load_mot", "load_beside", "load_otb",
-           "load_davis", "write_mot"]
+           "load_davis", "write_mot", "read_seqinfo", "mot_frames"]
 
 #: What :func:`write_mot` records of the sequence beside its MOTChallenge files.
 SEQUENCE_FILE = "sequence.json"
@@ -102,7 +102,12 @@ def _first_existing(*paths: Path) -> Path | None:
     return next((p for p in paths if p.is_file()), None)
 
 
-def _seqinfo(folder: Path) -> dict:
+def read_seqinfo(folder: Path) -> dict:
+    """The ``[Sequence]`` entries of a MOTChallenge folder's ``seqinfo.ini`` (none: an empty dict).
+
+    Raises :class:`GroundTruthError` for a file that is not an ini file, has no
+    such section, or gives a frame rate or length that is not a positive number.
+    """
     path = folder / "seqinfo.ini"
     if not path.is_file():
         return {}
@@ -127,7 +132,8 @@ def _seqinfo(folder: Path) -> dict:
     return info
 
 
-def _mot_frames(folder: Path, info: dict) -> Path:
+def mot_frames(folder: Path, info: dict) -> Path:
+    """Where a MOTChallenge folder's frames are: its image folder (``imDir``, else ``img1``), or its one video."""
     images = folder / info.get("imDir", "img1")
     if images.is_dir():
         return images
@@ -160,8 +166,8 @@ def load_mot(folder, *, name: str | None = None, fps: float | None = None, kind:
     gt = folder / "gt" / "gt.txt"
     if not gt.is_file():
         raise GroundTruthError(f"{folder}: no gt/gt.txt (a MOTChallenge sequence folder has one)")
-    seqinfo = _seqinfo(folder)
-    frames = _mot_frames(folder, seqinfo)
+    seqinfo = read_seqinfo(folder)
+    frames = mot_frames(folder, seqinfo)
 
     labels = _first_existing(folder / "gt" / "labels.txt", folder / "labels.txt")
     kept_classes = MOT_KEPT_CLASSES

@@ -6,7 +6,7 @@ from tabulate import tabulate
 
 from .metrics import LABEL_NAMES
 
-__all__ = ["COLUMNS", "overall_table", "sequence_table", "group_table", "label_table", "markdown"]
+__all__ = ["COLUMNS", "metric_cells", "overall_table", "sequence_table", "group_table", "label_table", "markdown"]
 
 #: (header, metric key, format) of every numeric column.
 COLUMNS = (
@@ -40,7 +40,8 @@ def _format(value, kind: str) -> str:
     return str(value)
 
 
-def _cells(metrics: dict) -> list[str]:
+def metric_cells(metrics: dict) -> list[str]:
+    """One formatted cell per :data:`COLUMNS` entry of ``metrics`` (a missing value as a dash)."""
     return [_format(metrics.get(key), kind) for _, key, kind in COLUMNS]
 
 
@@ -51,7 +52,7 @@ def _headers(*first: str) -> list[str]:
 def overall_table(evaluation, *, pooled: bool = False, tablefmt: str = "simple") -> str:
     """One row per configuration: the mean over sequences (or, with ``pooled``, over all frames)."""
     which = "pooled" if pooled else "mean"
-    rows = [[name, entry[which]["sequences"], *_cells(entry[which])] for name, entry in evaluation.overall.items()]
+    rows = [[name, entry[which]["sequences"], *metric_cells(entry[which])] for name, entry in evaluation.overall.items()]
     return tabulate(rows, headers=_headers("configuration", "seqs"), tablefmt=tablefmt, disable_numparse=True)
 
 
@@ -60,7 +61,7 @@ def group_table(evaluation, group: str, *, tablefmt: str = "simple") -> str:
     rows = []
     for name, entry in evaluation.overall.items():
         for value, summary in entry[group].items():
-            rows.append([name, value or _MISSING, summary["mean"]["sequences"], *_cells(summary["mean"])])
+            rows.append([name, value or _MISSING, summary["mean"]["sequences"], *metric_cells(summary["mean"])])
     label = "kind" if group == "by_kind" else "camera"
     return tabulate(rows, headers=_headers("configuration", label, "seqs"), tablefmt=tablefmt,
                     disable_numparse=True)
@@ -80,7 +81,7 @@ def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
     for run in sorted(evaluation.runs, key=lambda r: (list(evaluation.sequences).index(r.sequence),
                                                         list(evaluation.configurations).index(r.configuration))):
         seq = evaluation.sequences[run.sequence]
-        rows.append([run.sequence, seq["kind"], seq["camera"] or _MISSING, run.configuration, *_cells(run.metrics)])
+        rows.append([run.sequence, seq["kind"], seq["camera"] or _MISSING, run.configuration, *metric_cells(run.metrics)])
     return tabulate(rows, headers=_headers("sequence", "kind", "camera", "configuration"), tablefmt=tablefmt,
                     disable_numparse=True)
 

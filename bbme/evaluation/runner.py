@@ -27,7 +27,7 @@ from .configs import Configuration, decide, resolve_configurations
 from .metrics import MIN_IOU, Counts, FrameRecord, count, mean_of, rates
 from .sequence import Sequence, TruthBox
 
-__all__ = ["Run", "Evaluation", "evaluate", "first_frames", "true_decision"]
+__all__ = ["Run", "Evaluation", "evaluate", "first_frames", "true_decision", "record_to_dict", "record_from_dict"]
 
 
 @dataclass
@@ -106,7 +106,7 @@ class Evaluation:
                 "configuration": r.configuration, "sequence": r.sequence, "backend": r.backend,
                 "variant": r.variant, "frame_width": r.frame_width, "metrics": r.metrics,
                 "counts": _counts_to_dict(r.counts),
-                "records": [_record_to_dict(x) for x in r.records],
+                "records": [record_to_dict(x) for x in r.records],
             } for r in self.runs],
         }
 
@@ -115,7 +115,7 @@ class Evaluation:
         """The inverse of :meth:`to_dict`."""
         runs = [Run(configuration=r["configuration"], sequence=r["sequence"], backend=r["backend"],
                     variant=r["variant"], frame_width=r["frame_width"],
-                    records=[_record_from_dict(x) for x in r["records"]],
+                    records=[record_from_dict(x) for x in r["records"]],
                     counts=Counts(**r["counts"]), metrics=r["metrics"]) for r in data["runs"]]
         return cls(configurations=data["configurations"], sequences=data["sequences"], runs=runs,
                    settings=data["settings"], version=data.get("version", __version__))
@@ -134,7 +134,8 @@ def _counts_to_dict(c: Counts) -> dict:
             for k, v in vars(c).items()}
 
 
-def _record_to_dict(r: FrameRecord) -> dict:
+def record_to_dict(r: FrameRecord) -> dict:
+    """``r`` as plain JSON values (the layout of an evaluation's ``records``; :func:`record_from_dict` reads it)."""
     return {
         "frame": r.frame,
         "truth": [[b.track_id, b.x0, b.y0, b.x1, b.y1, b.label] for b in r.truth],
@@ -143,7 +144,8 @@ def _record_to_dict(r: FrameRecord) -> dict:
     }
 
 
-def _record_from_dict(d: Mapping) -> FrameRecord:
+def record_from_dict(d: Mapping) -> FrameRecord:
+    """The :class:`FrameRecord` that :func:`record_to_dict` wrote."""
     return FrameRecord(frame=d["frame"], truth=tuple(TruthBox(*b) for b in d["truth"]),
                        reported=tuple(Obstacle(*b) for b in d["reported"]), decision=d["decision"],
                        true_decision=d["true_decision"], time_s=d["time_s"])

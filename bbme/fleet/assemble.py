@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 
 from ..evaluation.metrics import Counts, count, rates
-from ..evaluation.runner import _record_from_dict
+from ..evaluation.runner import record_from_dict
 from ..outputs import OutputError, discard, partial_path, publish
 from .inputs import Recording
 from .work import Layout, Unit, read_json, write_json
@@ -62,7 +62,7 @@ def _join_lines(layout: Layout, recording: Recording, units: list[Unit]) -> Path
 def _evaluation(summaries: list[dict]) -> dict | None:
     if any(s["evaluation"] is None for s in summaries):
         return None
-    records = [_record_from_dict(r) for s in summaries for r in s["evaluation"]["records"]]
+    records = [record_from_dict(r) for s in summaries for r in s["evaluation"]["records"]]
     width = next((s["width"] for s in summaries if s["width"]), 1)
     counts = count(records, fps=summaries[0]["evaluation"]["fps"], frame_width=width)
     return {"metrics": rates(counts), "counts": dataclasses.asdict(counts)}

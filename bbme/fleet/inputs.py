@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..evaluation.groundtruth import GroundTruthError
-from ..evaluation.recordings import LAYOUTS, _mot_frames, _seqinfo
+from ..evaluation.recordings import LAYOUTS, mot_frames, read_seqinfo
 from ..sources import IMAGE_SUFFIXES, InputError, is_bag, open_source
 
 __all__ = ["LIST_SUFFIXES", "Recording", "discover", "read_list", "recording_id"]
@@ -111,7 +111,7 @@ def _kind_and_frames(path: Path) -> tuple[str, Path, bool]:
     if path.is_dir():
         if (path / "gt" / "gt.txt").is_file():
             try:
-                return "mot", _mot_frames(path, _seqinfo(path)), True
+                return "mot", mot_frames(path, read_seqinfo(path)), True
             except GroundTruthError as exc:
                 raise InputError(str(exc)) from None
         if (path / "groundtruth_rect.txt").is_file() and (path / "img").is_dir():

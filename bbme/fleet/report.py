@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from tabulate import tabulate
 
-from ..evaluation.report import COLUMNS, _cells
+from ..evaluation.report import COLUMNS, metric_cells
 
 __all__ = ["worker_table", "evaluation_table", "recording_table", "failure_lines"]
 
@@ -23,11 +23,11 @@ def worker_table(report, *, tablefmt: str = "simple") -> str:
 
 def evaluation_table(report, *, tablefmt: str = "simple") -> str:
     """Per recording with ground truth and overall (mean over recordings, pooled over frames)."""
-    rows = [[r["recording"], *_cells(r["evaluation"]["metrics"])] for r in report.rows
+    rows = [[r["recording"], *metric_cells(r["evaluation"]["metrics"])] for r in report.rows
             if r["status"] == "done" and r.get("evaluation")]
     if report.evaluation is not None:
-        rows.append(["mean", *_cells(report.evaluation["mean"])])
-        rows.append(["pooled", *_cells(report.evaluation["pooled"])])
+        rows.append(["mean", *metric_cells(report.evaluation["mean"])])
+        rows.append(["pooled", *metric_cells(report.evaluation["pooled"])])
     return tabulate(rows, headers=["recording", *(header for header, _, _ in COLUMNS)], tablefmt=tablefmt,
                     disable_numparse=True)
 

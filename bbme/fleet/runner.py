@@ -21,7 +21,7 @@ from ..detector import Detector
 from ..evaluation.configs import decide
 from ..evaluation.groundtruth import GroundTruthError
 from ..evaluation.recordings import load_sequence
-from ..evaluation.runner import _record_to_dict, true_decision
+from ..evaluation.runner import record_to_dict, true_decision
 from ..evaluation.metrics import FrameRecord
 from ..outputs import OutputError
 from ..records import frame_record
@@ -156,7 +156,7 @@ def process_unit(unit: Unit, *, options: dict, backend: str, out_dir, worker: st
             last = index
             if sequence is not None:
                 truth = tuple(sequence.boxes(index))
-                records.append(_record_to_dict(FrameRecord(
+                records.append(record_to_dict(FrameRecord(
                     frame=index, truth=truth, reported=tuple(result.obstacles),
                     decision=decide(result, path_width=path_width, margin=margin),
                     true_decision=true_decision(truth, width, path_width=path_width, margin=margin),
