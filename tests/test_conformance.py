@@ -266,31 +266,43 @@ def test_bad_frame_same_error_and_state_kept(engine, bad):
     assert_same_result(ref_result, dev_result)
 
 
-def test_preloaded_frames(engine):
-    # Frames kept on the device (preload / use_preloaded) give the same results as uploads.
-    from bbme import reference
+#: The order test_preloaded_frames feeds preloaded frames in, and the pairs (previous, current) it compares.
+PRELOAD_ORDER = (1, 0, 3, 2)
+PRELOAD_PAIRS = ((1, 0), (0, 3), (3, 2))
+
+
+def preloaded_outputs(engine, *, confidence: bool, maps: bool):
+    """A 4-frame clip preloaded on the device and searched out of order (PRELOAD_ORDER): (clip, geometry, outputs)."""
     from bbme.backends import get_backend
     from bbme.params import Params
 
     backend, variant = engine
     clip = np.stack(list(SyntheticClip(4, height=96, width=128, seed=8)))
     geometry = Params(block_size=8, search_range=8, scale=1).geometry(clip.shape[1:])
-    stream = get_backend(backend).open_stream(geometry, variant=variant, batch=1)
+    stream = get_backend(backend).open_stream(geometry, variant=variant, batch=1, confidence=confidence)
     try:
         stream.preload(clip[:, None])
         outputs = []
-        for k in (1, 0, 3, 2):
+        for k in PRELOAD_ORDER:
             stream.use_preloaded(k)
             stream.preprocess()
             if stream.primed:
                 stream.match()
                 stream.reduce()
-                outputs.append(stream.download(maps=True)[0])
+                outputs.append(stream.download(maps=maps)[0])
             stream.primed = True
             stream.advance()
     finally:
         stream.close()
-    for (a, b), out in zip(((1, 0), (0, 3), (3, 2)), outputs):
+    return clip, geometry, outputs
+
+
+def test_preloaded_frames(engine):
+    # Frames kept on the device (preload / use_preloaded) give the same results as uploads.
+    from bbme import reference
+
+    clip, geometry, outputs = preloaded_outputs(engine, confidence=False, maps=True)
+    for (a, b), out in zip(PRELOAD_PAIRS, outputs):
         ref = reference.process_pair(clip[a], clip[b], geometry)
         for name in ("motion", "cost", "histogram", "projection", "column_top", "column_bottom"):
             assert_same_array(name, ref[name], getattr(out, name))

@@ -19,7 +19,8 @@ from bbme.backends import get_backend
 from bbme.params import Params
 from bbme.synthetic import SyntheticClip
 
-from test_conformance import EDGE_CASES, SMALL_FIELDS, assert_same_array, random_frames, shifted_sequence
+from test_conformance import (EDGE_CASES, PRELOAD_PAIRS, SMALL_FIELDS, assert_same_array, preloaded_outputs,
+                              random_frames, shifted_sequence)
 
 CONFIDENCE_FIELDS = ("motion", "cost", "second", "texture")
 MAP_ONLY_FIELDS = ("mask", "motion_image")
@@ -172,25 +173,8 @@ def test_paper_stream_results_unchanged_by_confidence(engine):
 
 def test_preloaded_frames(engine):
     # Frames kept on the device (preload / use_preloaded) give the same results as the reference.
-    backend, variant = engine
-    clip = np.stack(list(SyntheticClip(4, height=96, width=128, seed=8)))
-    geometry = Params(block_size=8, search_range=8, scale=1).geometry(clip.shape[1:])
-    stream = get_backend(backend).open_stream(geometry, variant=variant, batch=1, confidence=True)
-    try:
-        stream.preload(clip[:, None])
-        outputs = []
-        for k in (1, 0, 3, 2):
-            stream.use_preloaded(k)
-            stream.preprocess()
-            if stream.primed:
-                stream.match()
-                stream.reduce()
-                outputs.append(stream.download(maps=False)[0])
-            stream.primed = True
-            stream.advance()
-    finally:
-        stream.close()
-    for (a, b), out in zip(((1, 0), (0, 3), (3, 2)), outputs):
+    clip, geometry, outputs = preloaded_outputs(engine, confidence=True, maps=False)
+    for (a, b), out in zip(PRELOAD_PAIRS, outputs):
         prev, cur = (reference.preprocess(clip[i], geometry.scale) for i in (a, b))
         motion, cost = reference.block_match(prev, cur, 8, 8)
         assert_same_array("motion", motion, out.motion)
