@@ -64,6 +64,10 @@ class Preset:
         Robust standard deviations a moving block departs from the background by.
     min_residual : float
         Pixels a moving block departs from the background by, at least.
+    max_vertical : float or None
+        Blocks that the fitted camera motion moves vertically by more than
+        this many pixels are not judged (``docs/ALGORITHM.md`` step 12);
+        ``None``: every block is.
     obstacles : str
         ``"columns"``: the paper's vertical projection (step 9); ``"regions"``:
         connected groups of moving blocks (step 13).
@@ -99,6 +103,7 @@ class Preset:
     spread_floor: float = 0.5
     spreads: float = 3.0
     min_residual: float = 1.5
+    max_vertical: float | None = None
     obstacles: str = "columns"
     min_region_blocks: int = 8
     region_bridge: int = 1
@@ -131,6 +136,10 @@ class Preset:
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
                     or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.max_vertical is not None and (isinstance(self.max_vertical, bool)
+                                              or not isinstance(self.max_vertical, numbers.Real)
+                                              or not math.isfinite(self.max_vertical) or self.max_vertical < 0):
+            raise ValueError(f"max_vertical must be None or a finite number >= 0, got {self.max_vertical!r}")
         for name, allowed in (("background", BACKGROUNDS), ("obstacles", OBSTACLE_RULES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
@@ -156,7 +165,8 @@ PRESETS: dict[str, Preset] = {
     "default": Preset(
         "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
                    "and steering with hysteresis",
-        confidence=True, baseline_s=0.1, background="fit", obstacles="regions", min_region_blocks=6,
+        confidence=True, baseline_s=0.1, background="fit", max_vertical=0.5, obstacles="regions",
+        min_region_blocks=6,
         tracking=True, hold=5),
 }
 

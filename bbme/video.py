@@ -24,7 +24,6 @@ import numpy as np
 from .outputs import OutputError, discard, partial_path, publish, sync
 from .sources import (IMAGE_SUFFIXES, CameraSource, FrameSource, ImageFolderSource, ImagePatternSource,
                       InputError, IterableSource, TruncatedInputError, VideoFileSource, open_source, quiet_opencv)
-from .sources.files import _premature_end  # noqa: F401  (kept importable from here)
 
 __all__ = [
     "InputError", "TruncatedInputError", "OutputError",

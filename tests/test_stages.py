@@ -129,6 +129,40 @@ def test_blocks_whose_range_cuts_off_the_background_are_not_judged():
     assert moving[10:20, 0].all() and moving.sum() == 10
 
 
+def test_vertical_field_is_the_vertical_part_of_the_fitted_camera_motion():
+    # Expansion (p1), a yaw's x^2 (p3) and a floor's x*y (p4) move the image vertically by
+    # (Gh / Gw) y (p1 + p3 x + p4 y); p0 and p2 not at all.
+    gh, gw = 30, 40
+    coefficients = (2.0, 3.0, -1.0, 1.5, 2.5)
+    model = fit_background(np.rint(field(gh, gw, coefficients)).astype(np.int32), np.ones((gh, gw), bool),
+                           min_blocks=20, spread_floor=0.5)
+    rows, cols = np.mgrid[0:gh, 0:gw]
+    x, y = (cols + 0.5) / gw * 2 - 1, (rows + 0.5) / gh * 2 - 1
+    p = model.coefficients
+    np.testing.assert_allclose(model.vertical_field(), gh / gw * y * (p[1] + p[3] * x + p[4] * y))
+    pan = fit_background(np.full((gh, gw), 4, np.int32), np.ones((gh, gw), bool), min_blocks=20,
+                         spread_floor=0.5, max_terms=1)
+    assert not pan.vertical_field().any()
+
+
+def test_blocks_the_camera_moves_vertically_are_not_judged():
+    # Driving forward: u = 8 x, so v = (Gh / Gw) 8 y, up to 5.8 px at the top and bottom rows, and
+    # under half a pixel only in the two middle rows. A walker in every row is judged only there.
+    geometry = FIT_GEOMETRY
+    gh, gw = geometry.grid_shape
+    motion = np.rint(field(gh, gw, (0, 8, 0, 0, 0))).astype(np.int32)
+    motion[:, 20:23] += 6
+    confident = np.ones((gh, gw), bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    every = moving_blocks(motion, confident, model, geometry=geometry, spreads=3, min_residual=1.5)
+    level = moving_blocks(motion, confident, model, geometry=geometry, spreads=3, min_residual=1.5,
+                          max_vertical=0.5)
+    assert every[:, 20:23].all()
+    slid = np.abs(model.vertical_field()) > 0.5
+    assert not level[slid].any() and (level == (every & ~slid)).all()
+    assert level[gh // 2 - 1:gh // 2 + 1, 20:23].all()
+
+
 # -- regions -----------------------------------------------------------------------------------------
 
 def test_regions_bridge_small_gaps_and_need_enough_blocks():
@@ -251,6 +285,10 @@ def test_presets_validate_and_resolve():
         replace(PRESETS["default"], confirm_hits=6)
     with pytest.raises(ValueError, match="fit_terms"):
         replace(PRESETS["default"], fit_terms=4)
+    for bad in (-0.5, float("nan"), True, "0.5"):
+        with pytest.raises(ValueError, match="max_vertical must be None or a finite number >= 0"):
+            replace(PRESETS["default"], max_vertical=bad)
+    assert replace(PRESETS["default"], max_vertical=None).max_vertical is None
     assert PRESETS["default"].frame_gap(30) == 3 and PRESETS["default"].frame_gap(25) == 3
     assert PRESETS["default"].frame_gap(10) == 1 and PRESETS["default"].frame_gap(None) == 1
     assert PRESETS["paper"].frame_gap(30) == 1

@@ -81,10 +81,12 @@ def test_truncated_mp4_cannot_be_opened(tmp_path, clip):
 
 
 def test_premature_end_tolerance():
-    assert not video._premature_end(442, 443)  # a container's estimated count, one off
-    assert not video._premature_end(10, None)
-    assert video._premature_end(15, 30)
-    assert video._premature_end(780, 795) and not video._premature_end(788, 795)
+    from bbme.sources.files import _premature_end
+
+    assert not _premature_end(442, 443)  # a container's estimated count, one off
+    assert not _premature_end(10, None)
+    assert _premature_end(15, 30)
+    assert _premature_end(780, 795) and not _premature_end(788, 795)
 
 
 def make_bad_input(folder: Path, kind: str) -> Path:

@@ -89,7 +89,8 @@ def error(message: str) -> None:
 
 def _listing() -> str:
     lines = ["configurations:"]
-    lines += [f"  {c.name:<12} {c.description}" for c in CONFIGURATIONS.values()]
+    width = max(len(name) for name in CONFIGURATIONS)
+    lines += [f"  {c.name:<{width}} {c.description}" for c in CONFIGURATIONS.values()]
     lines += ["real clips (with --all or --data):"]
     lines += [f"  {c.name:<14} {c.camera:<7} {c.label:<12} {c.what}" for c in CATALOGUE]
     return "\n".join(lines)

@@ -62,6 +62,25 @@ class BackgroundModel:
     inliers: int
     field: np.ndarray
 
+    def vertical_field(self) -> np.ndarray:
+        """(grid_height, grid_width) float64: the vertical motion of the camera motion the fit describes.
+
+        The terms that come from a camera's rotation and forward motion also
+        move the image vertically, by a known amount: a yaw moves the corners
+        (``p3 x^2`` goes with ``p3 (Gh / Gw) x y``), expansion moves the top
+        and bottom rows (``p1 x`` with ``p1 (Gh / Gw) y``), a floor seen from
+        above its near rows (``p4 x y`` with ``p4 (Gh / Gw) y^2``):
+        ``v = (Gh / Gw) y (p1 + p3 x + p4 y)`` in processed pixels, the
+        terms that were not fitted taken as 0. (``p0`` and ``p2`` imply no
+        vertical motion.)
+        """
+        grid_height, grid_width = self.field.shape
+        design = _design(grid_height, grid_width)
+        p = (*self.coefficients, 0.0, 0.0, 0.0, 0.0)
+        x, y = design[:, 1], design[:, 2]
+        vertical = (grid_height / grid_width) * y * (p[1] + p[3] * x + p[4] * y)
+        return vertical.reshape(grid_height, grid_width)
+
     def as_dict(self) -> dict:
         return {"terms": list(TERMS[:len(self.coefficients)]),
                 "coefficients": [round(c, 4) for c in self.coefficients],

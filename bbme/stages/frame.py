@@ -87,7 +87,7 @@ class HostStages:
                 model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks,
                                        spread_floor=p.spread_floor, max_terms=p.fit_terms)
                 mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads,
-                                     min_residual=p.min_residual)
+                                     min_residual=p.min_residual, max_vertical=p.max_vertical)
             else:
                 magnitude = np.abs(out.motion)
                 peak = reference.peak_threshold(reference.histogram(magnitude[valid], g.search_range))

@@ -12,7 +12,8 @@ __all__ = ["moving_blocks"]
 
 
 def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundModel | None, *,
-                  geometry: Geometry, spreads: float, min_residual: float) -> np.ndarray:
+                  geometry: Geometry, spreads: float, min_residual: float,
+                  max_vertical: float | None = None) -> np.ndarray:
     """Confident blocks moving differently from the background, faster or slower, either way.
 
     ``|motion - field| > max(spreads * spread, min_residual)``: more than
@@ -27,7 +28,13 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
     frame's edges the frame cuts the range; where it cuts off the
     background's own motion (the edge towards which a pan moves the image),
     the block's winner is whichever candidate happens to fit best, and its
-    departure from the background says nothing.
+    departure from the background says nothing. With ``max_vertical``, only
+    blocks that the fitted camera motion moves vertically by at most that
+    many pixels (:meth:`~bbme.stages.egomotion.BackgroundModel.vertical_field`)
+    are judged: the search compares a block with the same rows of the
+    previous frame, so where the background slides more than half a pixel
+    up or down no candidate is the block's true match, and an oblique edge
+    slid vertically looks like one slid sideways.
 
     Parameters
     ----------
@@ -36,6 +43,9 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
     model : BackgroundModel or None
     geometry : Geometry
     spreads, min_residual : float
+    max_vertical : float or None
+        Pixels of vertical background motion beyond which a block is not
+        judged; ``None``: every block is.
 
     Returns
     -------
@@ -45,5 +55,7 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
         return np.zeros(motion.shape, dtype=bool)
     lowest, highest = searchable_range(geometry)
     reachable = (model.field > lowest[None, :]) & (model.field < highest[None, :])
+    if max_vertical is not None:
+        reachable &= np.abs(model.vertical_field()) <= max_vertical
     limit = max(spreads * model.spread, min_residual)
     return confident & reachable & (np.abs(motion - model.field) > limit)
