@@ -32,9 +32,10 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
     blocks that the fitted camera motion moves vertically by at most that
     many pixels (:meth:`~bbme.stages.egomotion.BackgroundModel.vertical_field`)
     are judged: the search compares a block with the same rows of the
-    previous frame, so where the background slides more than half a pixel
-    up or down no candidate is the block's true match, and an oblique edge
-    slid vertically looks like one slid sideways.
+    previous frame, so where the background slides up or down by more than
+    the half pixel the search rounds to anyway, no candidate is the block's
+    true match, and an oblique edge slid vertically looks like one slid
+    sideways.
 
     Parameters
     ----------
