@@ -52,7 +52,8 @@ def _headers(*first: str) -> list[str]:
 def overall_table(evaluation, *, pooled: bool = False, tablefmt: str = "simple") -> str:
     """One row per configuration: the mean over sequences (or, with ``pooled``, over all frames)."""
     which = "pooled" if pooled else "mean"
-    rows = [[name, entry[which]["sequences"], *metric_cells(entry[which])] for name, entry in evaluation.overall.items()]
+    rows = [[name, entry[which]["sequences"], *metric_cells(entry[which])]
+            for name, entry in evaluation.overall.items()]
     return tabulate(rows, headers=_headers("configuration", "seqs"), tablefmt=tablefmt, disable_numparse=True)
 
 
@@ -81,7 +82,8 @@ def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
     for run in sorted(evaluation.runs, key=lambda r: (list(evaluation.sequences).index(r.sequence),
                                                         list(evaluation.configurations).index(r.configuration))):
         seq = evaluation.sequences[run.sequence]
-        rows.append([run.sequence, seq["kind"], seq["camera"] or _MISSING, run.configuration, *metric_cells(run.metrics)])
+        rows.append([run.sequence, seq["kind"], seq["camera"] or _MISSING, run.configuration,
+                     *metric_cells(run.metrics)])
     return tabulate(rows, headers=_headers("sequence", "kind", "camera", "configuration"), tablefmt=tablefmt,
                     disable_numparse=True)
 
