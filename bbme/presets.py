@@ -166,8 +166,7 @@ PRESETS: dict[str, Preset] = {
         "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
                    "and steering with hysteresis",
         confidence=True, baseline_s=0.1, background="fit", max_vertical=0.5, obstacles="regions",
-        min_region_blocks=6,
-        tracking=True, hold=5),
+        min_region_blocks=6, tracking=True, hold=5),
 }
 
 
