@@ -182,8 +182,10 @@ def chromium():
 
 def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
     clip = tmp_path / "walk.avi"
-    with VideoFileWriter(clip, 12) as writer:  # 40 frames at 12 fps: a run of about 3 s with --realtime
-        for frame in SyntheticClip(40, height=240, width=320, seed=7):
+    # 60 frames at 12 fps: a run of 5 s with --realtime, time for the page to load, show frames, switch to the
+    # panels and show those, also on a slow, busy machine.
+    with VideoFileWriter(clip, 12) as writer:
+        for frame in SyntheticClip(60, height=240, width=320, seed=7):
             writer.write(frame)
     js = tmp_path / "frames.jsonl"
     # Scale 2: the decision then changes halfway through the clip (at full size, at frame 7: often before the
@@ -210,7 +212,7 @@ def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
                 seen.append(state)
                 if screenshot is None and len(seen) >= 5 and state["width"]:
                     screenshot = browser.screenshot(tmp_path / "liveview.png")
-                if toggled is None and len(seen) >= 12:
+                if toggled is None and len(seen) >= 8:
                     browser.evaluate('document.getElementById("toggle").click()')
                     toggled = len(seen)
             time.sleep(0.1)
@@ -223,7 +225,7 @@ def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
             run.wait()
     assert run.returncode == 0, stderr
     records = {r["frame"]: r for r in map(json.loads, js.read_text().splitlines())}
-    assert len(records) == 39
+    assert len(records) == 59
     # The decision shown is the one the run decided for the frame shown, and it changes.
     for state in seen:
         assert state["decision"] == records[int(state["frame"])]["decision"], state
