@@ -75,9 +75,8 @@ class BackgroundModel:
         vertical motion.)
         """
         grid_height, grid_width = self.field.shape
-        design = _design(grid_height, grid_width)
         p = (*self.coefficients, 0.0, 0.0, 0.0, 0.0)
-        x, y = design[:, 1], design[:, 2]
+        _, x, y = _terms_by_block(grid_height, grid_width)[:3]
         vertical = (grid_height / grid_width) * y * (p[1] + p[3] * x + p[4] * y)
         return vertical.reshape(grid_height, grid_width)
 
@@ -88,24 +87,36 @@ class BackgroundModel:
 
 
 @lru_cache(maxsize=64)
-def _design(grid_height: int, grid_width: int) -> np.ndarray:
-    """(grid_height * grid_width, 5) values of the terms at the block centres."""
+def _terms_by_block(grid_height: int, grid_width: int) -> np.ndarray:
+    """(5, grid_height * grid_width): each term's values at the block centres, one row per term.
+
+    One row per term, not one per block: gathering the confident blocks and
+    weighting them are then contiguous operations.
+    """
     rows, cols = np.mgrid[0:grid_height, 0:grid_width]
     x = ((cols + 0.5) / grid_width * 2 - 1).ravel()
     y = ((rows + 0.5) / grid_height * 2 - 1).ravel()
-    design = np.stack([np.ones_like(x), x, y, x * x, x * y], axis=1)
-    design.setflags(write=False)
-    return design
+    terms = np.stack([np.ones_like(x), x, y, x * x, x * y])
+    terms.setflags(write=False)
+    return terms
+
+
+@lru_cache(maxsize=8)
+def _ridge(terms: int) -> np.ndarray:
+    ridge = 1e-9 * np.eye(terms)
+    ridge.setflags(write=False)
+    return ridge
 
 
 def _median(values: np.ndarray) -> float:
     """The median of a non-empty 1-D array (``np.median`` without its generality, which costs more here)."""
     n = values.size
     half = n // 2
+    ordered = np.partition(values, half)
     if n % 2:
-        return float(np.partition(values, half)[half])
-    low, high = np.partition(values, (half - 1, half))[half - 1:half + 1]
-    return float(low + high) / 2
+        return float(ordered[half])
+    # The largest of the lower half is the other middle value: one partition instead of two.
+    return float(ordered[:half].max() + ordered[half]) / 2
 
 
 def _spread(residuals: np.ndarray, floor: float) -> float:
@@ -135,21 +146,18 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     -------
     BackgroundModel or None
     """
-    from scipy.linalg.lapack import dgesv  # here, not at import: scipy.linalg adds 40 ms to ``import bbme``
-
-    design = _design(*motion.shape)
-    used = confident.ravel()
-    count = int(np.count_nonzero(used))
+    by_block = _terms_by_block(*motion.shape)
+    used = np.flatnonzero(confident.ravel())
+    count = int(used.size)
     if count < max(min_blocks, 1):
         return None
     terms = max(t for t in ORDERS if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
-    a, u = design[used, :terms], motion.ravel()[used].astype(np.float64)
-    a_t = a.T
+    a_t, u = by_block[:terms].take(used, axis=1), motion.ravel().take(used).astype(np.float64)
     p = np.zeros(terms)
     p[0] = _median(u)
-    ridge = 1e-9 * np.eye(terms)
+    ridge = _ridge(terms)
     for _ in range(ITERATIONS):
-        residuals = u - a @ p
+        residuals = u - p @ a_t
         z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
         weights = np.maximum(1 - z * z, 0.0)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
         weights *= weights
@@ -157,15 +165,22 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
             break
         weighted = a_t * weights
         # LAPACK's gesv, as np.linalg.solve calls it, without the wrapper's checks (a fifth of the fit's time).
-        _, _, updated, info = dgesv(weighted @ a + ridge, weighted @ u)
+        _, _, updated, info = _gesv()(weighted @ a_t.T + ridge, weighted @ u)
         if info:
             break
         converged = max(map(abs, (updated - p).tolist())) < TOLERANCE
         p = updated
         if converged:
             break
-    residuals = u - a @ p
+    residuals = u - p @ a_t
     spread = _spread(residuals, spread_floor)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))
-    field = (design[:, :terms] @ p).reshape(motion.shape)
+    field = (p @ by_block[:terms]).reshape(motion.shape)
     return BackgroundModel(tuple(p.tolist()), spread, count, inliers, field)
+
+
+@lru_cache(maxsize=1)
+def _gesv():
+    # Imported on first use, not with bbme: scipy.linalg adds 40 ms to ``import bbme``.
+    from scipy.linalg.lapack import dgesv
+    return dgesv
