@@ -90,6 +90,16 @@ def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
     assert moving[5:25, 10:16][confident[5:25, 10:16]].all() and not moving[background].any()
 
 
+@pytest.mark.parametrize("size", [1, 2, 3, 10, 11, 1200, 1201])
+def test_the_fits_median_is_numpys(size):
+    # The fit's own median (one partition) is np.median exactly, for odd and even counts and with ties.
+    from bbme.stages.egomotion import _median
+
+    values = np.random.default_rng(size).integers(-3, 4, size).astype(np.float64) + 0.25 * (size % 2)
+    assert _median(values) == np.median(values)
+    assert _median(values[::-1].copy()) == np.median(values)
+
+
 def test_fit_needs_enough_blocks_and_fits_fewer_terms_with_few():
     motion = np.full((30, 40), 2, np.int32)
     confident = np.zeros((30, 40), bool)
