@@ -80,7 +80,7 @@ def test_json_round_trip(evaluation, tmp_path):
     data = json.loads(path.read_text())
     assert Evaluation.from_dict(data).to_dict() == data
     assert not any(p.name.endswith(".part") for p in tmp_path.iterdir())
-    assert data["settings"] == {"path_width": 0.3, "margin": 0.0, "min_iou": 0.3}
+    assert data["settings"] == {"path_width": 0.3, "margin": 0.0, "min_iou": 0.3, "losses": False}
     assert len(data["runs"][0]["records"]) == 9
     assert all(not (isinstance(v, float) and math.isnan(v)) for v in data["runs"][2]["metrics"].values())
 

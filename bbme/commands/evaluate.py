@@ -11,7 +11,7 @@ clip (with no data folder it runs the generated suite only and says so).
 Outputs: the table of overall numbers per configuration on stdout (and one
 row per sequence with ``--per-sequence``), ``--json`` everything including
 every frame's record, ``--markdown`` the tables, ``--timelines`` one PNG per
-sequence. Exit status: 0 done; 1 an input or output failed (one
+sequence; ``--losses`` adds where the missed true boxes went. Exit status: 0 done; 1 an input or output failed (one
 ``bbme: ...`` line on stderr; nothing is written); 2 bad arguments; 130
 interrupted by Ctrl-C (nothing is written).
 """
@@ -71,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--markdown", metavar="FILE", help="the tables as Markdown")
     group.add_argument("--timelines", metavar="DIR", help="one timeline PNG per sequence (timeline-NAME.png)")
     group.add_argument("--per-sequence", action="store_true", help="also print one row per sequence")
+    group.add_argument("--losses", action="store_true",
+                       help="also print where the true boxes went: the first stage that did not carry each on "
+                            "(the detectors then return their block maps, which costs some fps)")
     group.add_argument("--no-progress", action="store_true",
                        help="never show the progress bar (shown only on a terminal otherwise)")
 
@@ -229,7 +232,7 @@ def _run(args) -> int:
     configurations = with_backend(resolve_configurations(args.config or DEFAULT_SELECTION), args.backend)
     try:
         evaluation = evaluate(configurations, sequences, path_width=args.path_width, margin=args.margin,
-                              progress=not args.no_progress and sys.stderr.isatty())
+                              progress=not args.no_progress and sys.stderr.isatty(), losses=args.losses)
     except BackendUnavailableError as exc:
         raise _Failure(str(exc), 1) from None
     except (GroundTruthError, InputError) as exc:
@@ -238,6 +241,9 @@ def _run(args) -> int:
         message = str(exc)
         raise _Failure(message.replace("backend ", "--backend ", 1) if args.backend else message, 2) from None
     print(report.overall_table(evaluation))
+    if args.losses:
+        print()
+        print(report.losses_table(evaluation))
     if args.per_sequence:
         print()
         print(report.sequence_table(evaluation))

@@ -44,6 +44,9 @@ class FrameRecord:
         The steering decision from the reported boxes, and from the true boxes.
     time_s : float
         Wall time of the detector's ``process`` call.
+    fates : tuple of str
+        Where each true box went (:data:`bbme.evaluation.losses.FATES`, one per
+        box of ``truth``); empty when the run did not record them.
     """
 
     frame: int
@@ -52,6 +55,7 @@ class FrameRecord:
     decision: str
     true_decision: str
     time_s: float
+    fates: tuple = ()
 
 
 def horizontal_iou(a, b) -> float:
@@ -104,6 +108,7 @@ class Counts:
     delays: list = field(default_factory=list)
     label_truth: dict = field(default_factory=dict)
     label_matched: dict = field(default_factory=dict)
+    fates: dict = field(default_factory=dict)
     time_s: float = 0.0
 
     def __add__(self, other: "Counts") -> "Counts":
@@ -175,6 +180,11 @@ def count(records: SequenceOf[FrameRecord], *, fps: float, frame_width: int, min
             first_seen.setdefault(box.track_id, record.frame)
             if i in matched_truth:
                 first_matched.setdefault(box.track_id, record.frame)
+        if record.fates:
+            if len(record.fates) != len(truth):
+                raise ValueError(f"frame {record.frame}: {len(record.fates)} fates for {len(truth)} true boxes")
+            for fate in record.fates:
+                c.fates[fate] = c.fates.get(fate, 0) + 1
         c.agreements += record.decision == record.true_decision
         if previous is not None:
             changed = record.decision != previous.decision
@@ -221,6 +231,8 @@ def rates(c: Counts) -> dict:
         "fps": _ratio(c.frames, c.time_s),
         "recall_by_label": {name: _ratio(c.label_matched.get(name, 0), c.label_truth.get(name, 0))
                             for name in LABEL_NAMES.values()},
+        # Shares of the true boxes whose fate was recorded (docs/EVALUATION.md); None when none was.
+        "fates": {fate: n / sum(c.fates.values()) for fate, n in c.fates.items()} if c.fates else None,
         "frames": c.frames,
         "truth_boxes": c.truth_boxes,
         "reported_boxes": c.reported_boxes,

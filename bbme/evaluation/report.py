@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from tabulate import tabulate
 
+from .losses import FATES
 from .metrics import LABEL_NAMES
 
-__all__ = ["COLUMNS", "metric_cells", "overall_table", "sequence_table", "group_table", "label_table", "markdown"]
+__all__ = ["COLUMNS", "metric_cells", "overall_table", "sequence_table", "group_table", "label_table",
+           "losses_table", "markdown"]
 
 #: (header, metric key, format) of every numeric column.
 COLUMNS = (
@@ -76,6 +78,22 @@ def label_table(evaluation, *, tablefmt: str = "simple") -> str:
     return tabulate(rows, headers=["configuration", *names], tablefmt=tablefmt, disable_numparse=True)
 
 
+def losses_table(evaluation, *, tablefmt: str = "simple") -> str | None:
+    """One row per configuration: the share of the true boxes of each fate, pooled over all frames.
+
+    ``None`` when the evaluation recorded no fates (``evaluate(..., losses=False)``).
+    """
+    rows = []
+    for name, entry in evaluation.overall.items():
+        shares = entry["pooled"]["fates"]
+        if shares is None:
+            continue
+        rows.append([name, entry["pooled"]["truth_boxes"], *(f"{shares.get(f, 0.0):.2f}" for f in FATES)])
+    if not rows:
+        return None
+    return tabulate(rows, headers=["configuration", "true boxes", *FATES], tablefmt=tablefmt, disable_numparse=True)
+
+
 def sequence_table(evaluation, *, tablefmt: str = "simple") -> str:
     """One row per sequence and configuration."""
     rows = []
@@ -130,6 +148,11 @@ def markdown(evaluation, *, per_sequence: bool = True) -> str:
         "## By kind", "", group_table(evaluation, "by_kind", tablefmt="github"), "",
         "## By camera motion", "", group_table(evaluation, "by_camera", tablefmt="github"), "",
     ]
+    losses = losses_table(evaluation, tablefmt="github")
+    if losses is not None:
+        parts += ["## Where the true boxes went (pooled over all frames)", "",
+                  "The first stage that did not carry each true box on (docs/EVALUATION.md); 'reported' is "
+                  "the pooled recall.", "", losses, ""]
     if per_sequence:
         parts += ["## Per sequence", "", sequence_table(evaluation, tablefmt="github"), ""]
     return "\n".join(parts)

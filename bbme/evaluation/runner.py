@@ -24,7 +24,8 @@ from ..result import Obstacle
 from ..steering import steer
 from ..video import InputError
 from .configs import Configuration, decide, resolve_configurations
-from .metrics import MIN_IOU, Counts, FrameRecord, count, mean_of, rates
+from .losses import fates
+from .metrics import MIN_IOU, Counts, FrameRecord, count, match_frame, mean_of, rates
 from .sequence import Sequence, TruthBox
 
 __all__ = ["Run", "Evaluation", "evaluate", "first_frames", "true_decision", "record_to_dict", "record_from_dict"]
@@ -141,6 +142,7 @@ def record_to_dict(r: FrameRecord) -> dict:
         "truth": [[b.track_id, b.x0, b.y0, b.x1, b.y1, b.label] for b in r.truth],
         "reported": [[b.x0, b.y0, b.x1, b.y1] for b in r.reported],
         "decision": r.decision, "true_decision": r.true_decision, "time_s": r.time_s,
+        **({"fates": list(r.fates)} if r.fates else {}),
     }
 
 
@@ -148,7 +150,7 @@ def record_from_dict(d: Mapping) -> FrameRecord:
     """The :class:`FrameRecord` that :func:`record_to_dict` wrote."""
     return FrameRecord(frame=d["frame"], truth=tuple(TruthBox(*b) for b in d["truth"]),
                        reported=tuple(Obstacle(*b) for b in d["reported"]), decision=d["decision"],
-                       true_decision=d["true_decision"], time_s=d["time_s"])
+                       true_decision=d["true_decision"], time_s=d["time_s"], fates=tuple(d.get("fates", ())))
 
 
 def true_decision(truth, frame_width: int, *, path_width: float, margin: float) -> str:
@@ -179,9 +181,12 @@ def first_frames(sequence: Sequence, frames: int) -> Sequence:
                     camera=sequence.camera, info={**sequence.info, "first_frames": frames})
 
 
-def _detector(config: Configuration, *, fps: float | None, path_width: float, margin: float) -> Detector:
+def _detector(config: Configuration, *, fps: float | None, path_width: float, margin: float,
+              losses: bool = False) -> Detector:
     # Only the boxes are scored; the detector steers with the harness's own settings, and knows the frame rate.
-    options = {"maps": False, "fps": fps, "path_width": path_width, "margin": margin, **config.detector}
+    # The fates of missed boxes need the block maps.
+    options = {"maps": False, "fps": fps, "path_width": path_width, "margin": margin, **config.detector,
+               **({"maps": True} if losses else {})}
     try:
         return Detector(**options)
     except (TypeError, ValueError) as exc:
@@ -195,9 +200,16 @@ def _process(detector: Detector, frame, sequence: Sequence, index: int):
         raise InputError(f"sequence {sequence.name!r}, frame {index}: {exc}") from None
 
 
+def _fates(result, truth, detector: Detector, min_iou: float) -> tuple[str, ...]:
+    matched = {i for i, _, _ in match_frame(truth, result.obstacles, min_iou=min_iou)}
+    g = detector.geometry
+    return fates(truth, matched, detections=result.detections, obstacles=result.obstacles, mask=result.mask,
+                 valid=result.valid, cell=g.block_size * g.scale, min_iou=min_iou)
+
+
 def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, margin: float, min_iou: float,
-             bar) -> Run:
-    detector = _detector(config, fps=sequence.fps, path_width=path_width, margin=margin)
+             losses: bool, bar) -> Run:
+    detector = _detector(config, fps=sequence.fps, path_width=path_width, margin=margin, losses=losses)
     records: list[FrameRecord] = []
     delivered = 0
     width = 0
@@ -222,7 +234,7 @@ def _run_one(config: Configuration, sequence: Sequence, *, path_width: float, ma
                 frame=index, truth=truth, reported=tuple(result.obstacles),
                 decision=decide(result, path_width=path_width, margin=margin),
                 true_decision=true_decision(truth, width, path_width=path_width, margin=margin),
-                time_s=seconds,
+                time_s=seconds, fates=_fates(result, truth, detector, min_iou) if losses else (),
             ))
     finally:
         getattr(frames, "close", lambda: None)()
@@ -257,7 +269,7 @@ def _check_sequences(sequences) -> list[Sequence]:
 
 
 def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: float = 0.0, progress: bool = True,
-             min_iou: float = MIN_IOU) -> Evaluation:
+             min_iou: float = MIN_IOU, losses: bool = False) -> Evaluation:
     """Run every configuration over every sequence and score the results.
 
     Parameters
@@ -275,6 +287,10 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
         Show one progress bar over all frames (tqdm, on stderr).
     min_iou : float, keyword-only
         Horizontal IoU for a match (default 0.3).
+    losses : bool, keyword-only
+        Also record where each true box went (:mod:`bbme.evaluation.losses`;
+        the metrics' ``fates``). The detectors then return their block maps
+        (``maps=True``), whose transfer the fps includes.
 
     Returns
     -------
@@ -293,6 +309,8 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
     steer([], 1, path_width=path_width, margin=margin)  # validates both before any work
     if isinstance(min_iou, bool) or not isinstance(min_iou, (int, float)) or not 0 < min_iou <= 1:
         raise ValueError(f"min_iou must be in (0, 1], got {min_iou!r}")
+    if not isinstance(losses, bool):
+        raise TypeError(f"losses must be a bool, got {type(losses).__name__} {losses!r}")
     for config in configs.values():
         # A configuration that cannot be made fails before any run.
         _detector(config, fps=None, path_width=path_width, margin=margin).reset()
@@ -303,13 +321,14 @@ def evaluate(configurations, sequences, *, path_width: float = 0.3, margin: floa
             for sequence in sequences:
                 bar.set_description(f"{config.name} on {sequence.name}", refresh=False)
                 runs.append(_run_one(config, sequence, path_width=path_width, margin=margin, min_iou=min_iou,
-                                     bar=bar))
+                                     losses=losses, bar=bar))
     return Evaluation(
         configurations={name: _json_ready(c.as_dict()) for name, c in configs.items()},
         sequences={s.name: {"kind": s.kind, "camera": s.camera, "fps": s.fps, "frame_count": s.frame_count,
                             "info": _json_ready(s.info)} for s in sequences},
         runs=runs,
-        settings={"path_width": float(path_width), "margin": float(margin), "min_iou": float(min_iou)},
+        settings={"path_width": float(path_width), "margin": float(margin), "min_iou": float(min_iou),
+                  "losses": losses},
     )
 
 
