@@ -11,9 +11,10 @@ clip (with no data folder it runs the generated suite only and says so).
 Outputs: the table of overall numbers per configuration on stdout (and one
 row per sequence with ``--per-sequence``), ``--json`` everything including
 every frame's record, ``--markdown`` the tables, ``--timelines`` one PNG per
-sequence; ``--losses`` adds where the missed true boxes went. Exit status: 0 done; 1 an input or output failed (one
-``bbme: ...`` line on stderr; nothing is written); 2 bad arguments; 130
-interrupted by Ctrl-C (nothing is written).
+sequence; ``--losses`` adds where the missed true boxes went. Exit status:
+0 done; 1 an input or output failed (one ``bbme: ...`` line on stderr;
+nothing is written); 2 bad arguments; 130 interrupted by Ctrl-C (nothing is
+written).
 """
 
 from __future__ import annotations
