@@ -52,10 +52,6 @@ def _blocks_under(box, shape: tuple[int, int], cell: int) -> tuple[slice, slice]
     return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
 
 
-def _overlaps(box, others) -> bool:
-    return any(min(box.x1, o.x1) > max(box.x0, o.x0) for o in others)
-
-
 def fates(truth: SequenceOf, matched: set[int], *, detections: SequenceOf, obstacles: SequenceOf,
           mask: np.ndarray, valid: np.ndarray | None, cell: int, min_iou: float) -> tuple[str, ...]:
     """The fate of each true box of one frame.
@@ -95,7 +91,7 @@ def fates(truth: SequenceOf, matched: set[int], *, detections: SequenceOf, obsta
             out.append("reported")
         elif any(horizontal_iou(box, d) >= min_iou - 1e-12 for d in detections):
             out.append("unconfirmed")
-        elif _overlaps(box, detections) or _overlaps(box, obstacles):
+        elif any(horizontal_iou(box, o) > 0 for o in (*detections, *obstacles)):
             out.append("misplaced")
         else:
             under = _blocks_under(box, mask.shape, cell)

@@ -203,6 +203,11 @@ def _ratio(numerator, denominator):
     return numerator / denominator if denominator else None
 
 
+def _shares(tally: dict) -> dict | None:
+    total = sum(tally.values())
+    return {key: n / total for key, n in tally.items()} if total else None
+
+
 #: Every number :func:`rates` reports, in table order (``recall_by_label`` besides).
 RATE_KEYS = ("recall", "precision", "false_alarm_rate", "top1_hit_rate", "centre_error_px",
              "centre_error_fraction", "steering_agreement", "changes_per_s", "spurious_changes_per_s",
@@ -232,7 +237,7 @@ def rates(c: Counts) -> dict:
         "recall_by_label": {name: _ratio(c.label_matched.get(name, 0), c.label_truth.get(name, 0))
                             for name in LABEL_NAMES.values()},
         # Shares of the true boxes whose fate was recorded (docs/EVALUATION.md); None when none was.
-        "fates": {fate: n / sum(c.fates.values()) for fate, n in c.fates.items()} if c.fates else None,
+        "fates": _shares(c.fates),
         "frames": c.frames,
         "truth_boxes": c.truth_boxes,
         "reported_boxes": c.reported_boxes,
