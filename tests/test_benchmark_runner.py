@@ -22,7 +22,8 @@ from conftest import SHARED_DATA, skip_without_data
 #: A tiny stand-in for the paper setting, so every mode runs in milliseconds.
 TINY = BenchConfig("paper", 96, 64, 2, 8, 4, frames=5,
                    detector=(DetectorSetting("paper", True), DetectorSetting("paper", False),
-                             DetectorSetting("default", True)), busy_cores=(1,))
+                             DetectorSetting("default", True), DetectorSetting("default", True, pipelined=True)),
+                   busy_cores=(1,))
 BASELINES = ["opencv-stereobm", "opencv-sad", "numpy"]
 
 
@@ -119,12 +120,17 @@ def test_rows_modes_rounds_latency_and_ratios(tiny_report):
     for b in BASELINES:
         assert {(b, "pipeline", None, None, 0), (b, "batch 2", None, None, 0), (b, "detector", "paper", True, 0),
                 (b, "detector", "paper", False, 0), (b, "detector", "default", True, 0),
-                (b, "detector", "paper", True, 1), (b, "detector", "default", True, 1)} <= keys
-    assert len(rows) == len(keys) == 7 * len(BASELINES)  # two rounds merged into one row each
+                (b, "detector", "paper", True, 1), (b, "detector", "default", True, 1),
+                (b, "detector pipelined", "default", True, 0)} <= keys
+    assert len(rows) == len(keys) == 8 * len(BASELINES)  # two rounds merged into one row each
     for m in rows:
         assert len(m.fps_runs) == 2 and m.spread[0] <= m.fps <= m.spread[1]
         assert m.frames_timed == 2 * 3  # three calls in each of the two rounds
-        assert 0 < m.min_ms <= m.p50_ms <= m.p99_ms <= m.max_ms
+        if m.mode == "detector pipelined":
+            # A frame's result comes at the end of the call after its own: two calls of latency.
+            assert 2 * m.min_ms <= m.p50_ms <= m.p99_ms <= 2 * m.max_ms
+        else:
+            assert 0 < m.min_ms <= m.p50_ms <= m.p99_ms <= m.max_ms
         assert m.memory_constant and m.memory_end["host"] > 0 and m.search
         assert m.target_fps == 30 and m.frames == "host"
         assert set(m.ratios) == set(BASELINES), m.ratios

@@ -16,6 +16,12 @@ Modes (rows of the table):
   public pipeline with the preset's host stages (tracking included), one row
   per setting the configuration lists, and again with other processes keeping
   cores busy (``load``).
+* ``detector pipelined``: the same through ``submit(frame)`` and
+  ``collect()`` of the frame before, one frame in flight (what
+  ``Detector.pipelined`` does), so that the host stages of one frame overlap
+  the device's work on the next. A call's time gives the fps; a frame's
+  result comes at the end of the next call, so its latency (p50, p99) is
+  that of two consecutive calls.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from .engines import DEVICE_STEPS, STEPS, StepDriver, find_obstacles_for, open_p
 from .frames import FrameFeeder
 from .machine import rss_bytes
 from .report import Measurement, StepTiming
-from .specs import BenchConfig, paper_config
+from .specs import BenchConfig, DetectorSetting, paper_config
 from .targets import row_target
 from .timing import Timing, busy_cores, device_clock, frame_count, time_calls, warm_up
 
@@ -77,12 +83,16 @@ class _Rows:
         return self._search
 
     def add(self, mode: str, batch: int, times: list[float], memory: tuple[dict, dict], rss: tuple[int, int],
-            search: str, **fields) -> Measurement:
+            search: str, *, latencies: list[float] | None = None, **fields) -> Measurement:
+        """A row from each call's seconds; ``latencies``, where a frame's result is not its call's, give p50/p99."""
         timing = Timing.of(times)
         m = Measurement.from_timing(
             timing, batch, **self.common, mode=mode, search=search,
             target_fps=row_target(self.config.name, mode, self.kind), memory_start=memory[0],
             memory_end=memory[1], rss_start=rss[0], rss_end=rss[1], **fields)
+        if latencies:
+            latency = Timing.of(latencies)
+            m.p50_ms, m.p99_ms = latency.p50_ms, latency.p99_ms
         self.measurements.append(m)
         extra = f", {fields['preset']} preset, maps={fields['maps']}" if "preset" in fields else ""
         load = f", {fields['load']} core(s) busy" if fields.get("load") else ""
@@ -198,28 +208,44 @@ def _stream_modes(rows: _Rows, frames, s: Settings, batch: int) -> None:
         stream.close()
 
 
-def _detector_mode(rows: _Rows, frames, s: Settings, preset: str, maps: bool, load: int) -> None:
+def _detector_mode(rows: _Rows, frames, s: Settings, setting: DetectorSetting, load: int) -> None:
     from ..detector import Detector
 
+    preset, maps = setting.preset, setting.maps
     detector = Detector(backend=rows.name, variant=rows.variant, preset=preset, maps=maps,
                         **{k: getattr(rows.config, k) for k in ("block_size", "search_range", "scale")})
     feeder = FrameFeeder(frames)
-    if detector.process(feeder.next()[0]) is not None:
-        raise RuntimeError(f"{rows.name}/{rows.variant}: the first frame of a detector must give no result")
     holder = {}
 
     def before():
         holder["frame"] = feeder.next()[0]
 
-    def call():
-        detector.process(holder["frame"])
+    if setting.pipelined:
+        # One frame stays in flight: each call queues a frame and collects the one before.
+        detector.submit(feeder.next()[0])
+
+        def call():
+            detector.submit(holder["frame"])
+            detector.collect()
+    else:
+        if detector.process(feeder.next()[0]) is not None:
+            raise RuntimeError(f"{rows.name}/{rows.variant}: the first frame of a detector must give no result")
+
+        def call():
+            detector.process(holder["frame"])
 
     with busy_cores(load):
         memory_start, rss_start = detector.memory(), rss_bytes()
         times, _ = _timed(call, s, before)
         memory_end, rss_end = detector.memory(), rss_bytes()
-    rows.add("detector", 1, times, (memory_start, memory_end), (rss_start, rss_end), rows.search(),
-             preset=preset, maps=maps, load=load)
+    latencies = None
+    if setting.pipelined:
+        while detector.pending:
+            detector.collect()
+        # A frame queued in one call comes out at the end of the next.
+        latencies = [a + b for a, b in zip(times, times[1:])]
+    rows.add("detector pipelined" if setting.pipelined else "detector", 1, times, (memory_start, memory_end),
+             (rss_start, rss_end), rows.search(), latencies=latencies, preset=preset, maps=maps, load=load)
     detector.reset()
 
 
@@ -231,12 +257,12 @@ def measure_engine(name: str, variant: str, config: BenchConfig, frames, s: Sett
     for batch in batches:
         _stream_modes(rows, frames, s, batch)
     for setting in config.detector:
-        if s.quick and not setting.maps:
+        if s.quick and (not setting.maps or setting.pipelined):
             continue
-        _detector_mode(rows, frames, s, setting.preset, setting.maps, 0)
+        _detector_mode(rows, frames, s, setting, 0)
     if not s.quick:
         for load in config.busy_cores:
             for setting in config.detector:
-                if setting.maps:
-                    _detector_mode(rows, frames, s, setting.preset, setting.maps, load)
+                if setting.maps and not setting.pipelined:
+                    _detector_mode(rows, frames, s, setting, load)
     return rows

@@ -19,10 +19,12 @@ __all__ = ["BenchConfig", "DetectorSetting", "load_spec", "configs", "default_co
 
 @dataclass(frozen=True)
 class DetectorSetting:
-    """One whole-detector measurement: ``Detector(preset=preset, maps=maps)``."""
+    """One whole-detector measurement: ``Detector(preset=preset, maps=maps)``, frame by frame with
+    ``process``, or with ``pipelined`` through ``submit``/``collect`` (one frame in flight)."""
 
     preset: str
     maps: bool
+    pipelined: bool = False
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,8 @@ def load_spec(name: str) -> dict:
 
 
 def _config(name: str, entry: dict) -> BenchConfig:
-    settings = tuple(DetectorSetting(preset=d["preset"], maps=bool(d["maps"])) for d in entry.get("detector", ()))
+    settings = tuple(DetectorSetting(preset=d["preset"], maps=bool(d["maps"]),
+                                     pipelined=bool(d.get("pipelined", False))) for d in entry.get("detector", ()))
     return BenchConfig(name=name, width=entry["width"], height=entry["height"], scale=entry["scale"],
                        block_size=entry["block_size"], search_range=entry["search_range"],
                        frames=entry.get("frames", 16), clip=entry.get("clip"), detector=settings,

@@ -76,8 +76,8 @@ class BackgroundModel:
         """
         grid_height, grid_width = self.field.shape
         p = (*self.coefficients, 0.0, 0.0, 0.0, 0.0)
-        _, x, y = _terms_by_block(grid_height, grid_width)[:3]
-        vertical = (grid_height / grid_width) * y * (p[1] + p[3] * x + p[4] * y)
+        aspect = grid_height / grid_width
+        vertical = np.dot((aspect * p[1], aspect * p[3], aspect * p[4]), _vertical_terms(grid_height, grid_width))
         return vertical.reshape(grid_height, grid_width)
 
     def as_dict(self) -> dict:
@@ -101,11 +101,38 @@ def _terms_by_block(grid_height: int, grid_width: int) -> np.ndarray:
     return terms
 
 
-@lru_cache(maxsize=8)
-def _ridge(terms: int) -> np.ndarray:
-    ridge = 1e-9 * np.eye(terms)
-    ridge.setflags(write=False)
-    return ridge
+@dataclass(frozen=True)
+class _Design:
+    """What a fit of ``terms`` terms on one block grid needs besides the motions, computed once."""
+
+    terms: np.ndarray  # (terms, blocks): each term at each block centre
+    products: np.ndarray  # (pairs, blocks): each unordered pair of terms multiplied, at each block
+    where: np.ndarray  # (terms, terms): the row of ``products`` that gives the normal matrix's entry
+    ridge: np.ndarray  # (terms, terms)
+
+
+@lru_cache(maxsize=64)
+def _vertical_terms(grid_height: int, grid_width: int) -> np.ndarray:
+    """(3, grid_height * grid_width): ``y``, ``x y`` and ``y^2`` at the block centres, the terms of ``v``."""
+    _, x, y = _terms_by_block(grid_height, grid_width)[:3]
+    terms = np.stack([y, x * y, y * y])
+    terms.setflags(write=False)
+    return terms
+
+
+@lru_cache(maxsize=64)
+def _design(grid_height: int, grid_width: int, terms: int) -> _Design:
+    # The normal equations of each iteration are weighted sums of per-block products that do
+    # not change (the terms' pairwise products, and each term times the motion): one
+    # matrix-vector product per iteration gives them all.
+    rows = _terms_by_block(grid_height, grid_width)[:terms]
+    first, second = np.triu_indices(terms)
+    where = np.empty((terms, terms), dtype=np.intp)
+    where[first, second] = where[second, first] = np.arange(first.size)
+    design = _Design(rows, rows[first] * rows[second], where, 1e-9 * np.eye(terms))
+    for array in (design.products, design.where, design.ridge):
+        array.setflags(write=False)
+    return design
 
 
 def _median(values: np.ndarray) -> float:
@@ -152,10 +179,14 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     if count < max(min_blocks, 1):
         return None
     terms = max(t for t in ORDERS if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
-    a_t, u = by_block[:terms].take(used, axis=1), motion.ravel().take(used).astype(np.float64)
+    design = _design(*motion.shape, terms)
+    a_t, u = design.terms.take(used, axis=1), motion.ravel().take(used).astype(np.float64)
+    pairs = design.products.shape[0]
+    products = np.empty((pairs + terms, count))
+    design.products.take(used, axis=1, out=products[:pairs])
+    np.multiply(a_t, u, out=products[pairs:])
     p = np.zeros(terms)
     p[0] = _median(u)
-    ridge = _ridge(terms)
     for _ in range(ITERATIONS):
         residuals = u - p @ a_t
         z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
@@ -163,9 +194,9 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         weights *= weights
         if np.count_nonzero(weights) < terms:
             break
-        weighted = a_t * weights
+        sums = products @ weights
         # LAPACK's gesv, as np.linalg.solve calls it, without the wrapper's checks (a fifth of the fit's time).
-        _, _, updated, info = _gesv()(weighted @ a_t.T + ridge, weighted @ u)
+        _, _, updated, info = _gesv()(sums[design.where] + design.ridge, sums[pairs:])
         if info:
             break
         converged = max(map(abs, (updated - p).tolist())) < TOLERANCE
