@@ -100,6 +100,23 @@ def test_the_fits_median_is_numpys(size):
     assert _median(values[::-1].copy()) == np.median(values)
 
 
+@pytest.mark.parametrize("terms", [1, 3, 5])
+def test_the_fits_normal_equations_are_the_weighted_least_squares_ones(terms):
+    # Each iteration sums fixed per-block products with the weights: the same normal matrix and
+    # right-hand side as weighting the design matrix directly.
+    from bbme.stages.egomotion import _design
+
+    rng = np.random.default_rng(terms)
+    design = _design(30, 40, terms)
+    used = np.flatnonzero(rng.random(1200) < 0.7)
+    weights = rng.random(used.size)
+    a_t = design.terms.take(used, axis=1)
+    sums = design.products.take(used, axis=1) @ weights
+    np.testing.assert_allclose(sums[design.where], (a_t * weights) @ a_t.T, rtol=1e-12)
+    assert design.where.shape == (terms, terms) and (design.where == design.where.T).all()
+    assert design.products.shape == (terms * (terms + 1) // 2, 1200)
+
+
 def test_fit_needs_enough_blocks_and_fits_fewer_terms_with_few():
     motion = np.full((30, 40), 2, np.int32)
     confident = np.zeros((30, 40), bool)
