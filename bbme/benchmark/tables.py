@@ -150,7 +150,8 @@ def format_report(report: Report, *, markdown: bool = False) -> str:
     parts.append(f"Each figure: the median over the timed calls, {report.settings['seconds_per_measurement']} s "
                  f"budget per measurement" + (f"; then the median of {repeats} interleaved rounds, the rounds' "
                                               f"range in brackets" if repeats > 1 else "")
-                 + "; fps counts frames of all streams; p50/p99: latency of a call, frame in to obstacles out.")
+                 + "; fps counts frames of all streams; p50/p99: latency, frame in to obstacles out (of a call; "
+                   "of two in a detector pipelined row, whose results come one call later).")
     presets = list(dict.fromkeys(m.preset for m in report.measurements if m.preset))
     for preset in presets:
         parts += ["", f"Summary, whole detector, {preset} preset (maps=True, host frames):", "",
