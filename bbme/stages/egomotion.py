@@ -173,7 +173,6 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     -------
     BackgroundModel or None
     """
-    by_block = _terms_by_block(*motion.shape)
     used = np.flatnonzero(confident.ravel())
     count = int(used.size)
     if count < max(min_blocks, 1):
@@ -206,7 +205,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     residuals = u - p @ a_t
     spread = _spread(residuals, spread_floor)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))
-    field = (p @ by_block[:terms]).reshape(motion.shape)
+    field = (p @ design.terms).reshape(motion.shape)
     return BackgroundModel(tuple(p.tolist()), spread, count, inliers, field)
 
 
