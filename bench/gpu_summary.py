@@ -7,7 +7,8 @@
 Per GPU engine: the whole detector (paper preset) from host frames and the
 pipeline with frames preloaded on the device, one stream, at the paper
 setting and at 1080p; 64 (or the run's batch of) streams per call, host and
-device frames; and the default preset from host frames. Each cell is fps with
+device frames; and the default preset from host frames, frame by frame and pipelined
+(``submit``/``collect``; its latency is of two calls). Each cell is fps with
 the rounds' range and the latency p50/p99 in ms. Then the measured copy
 bandwidth with the bounds it implies, and the GPU targets.
 """
@@ -28,6 +29,7 @@ COLUMNS = (
     ("1080p, 1 stream, host frames", "1080p", "detector", "paper"),
     ("1080p, 1 stream, device frames", "1080p", "resident", None),
     ("paper, default preset, host frames", "paper", "detector", "default"),
+    ("paper, default preset, pipelined", "paper", "detector pipelined", "default"),
 )
 
 
