@@ -65,7 +65,9 @@ def test_writes_json_markdown_and_timelines(folders, tmp_path):
 
 
 @pytest.mark.parametrize("args, status, message", [
-    (["--config", "nope"], 2, "--config must be one of"),
+    (["--config", "nope"], 2, "--config: configuration must be one of"),
+    (["--config", "default:spread=2"], 2, "--config: configuration 'default:spread=2': 'spread' is not a preset"),
+    (["--config", "default:hold=0"], 2, "hold must be"),
     (["--max-frames", "1"], 2, "--max-frames must be >= 2"),
     (["--path-width", "0"], 2, "--path-width must be in"),
     (["--backend", "cuda-magic"], 2, "--backend must be 'auto' or start with one of"),
@@ -75,6 +77,17 @@ def test_bad_arguments_give_one_line(folders, args, status, message):
     done = bbme_evaluate(folders[0], "--no-progress", *args)
     assert done.returncode == status, done.stderr
     assert message in one_error_line(done.stderr)
+
+
+def test_a_configuration_with_settings_changed_runs_under_its_own_name(folders, tmp_path):
+    out = tmp_path / "tuned.json"
+    done = bbme_evaluate(folders[0], "--no-progress", "--config", "default", "--config", "default:hold=1,spreads=2",
+                         "--json", out)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert list(report["overall"]) == ["default", "default:hold=1,spreads=2"]
+    tuned = report["configurations"]["default:hold=1,spreads=2"]["detector"]["preset"]
+    assert (tuned["hold"], tuned["spreads"], tuned["min_residual"]) == (1, 2.0, 1.5)
 
 
 def test_missing_or_malformed_sequence_gives_one_line(folders, tmp_path):

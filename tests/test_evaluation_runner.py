@@ -105,6 +105,34 @@ def test_configurations_resolve_and_take_a_backend():
         resolve_configurations({"x": 3})
 
 
+def test_a_configuration_with_preset_settings_changed():
+    from bbme import PRESETS
+    from bbme.evaluation.configs import parse_configuration
+
+    assert parse_configuration("default") is CONFIGURATIONS["default"]
+    tuned = parse_configuration("default:spreads=2, max_vertical=none ,min_region_blocks=4,tracking=false")
+    preset = tuned.detector["preset"]
+    assert tuned.name == preset.name == "default:spreads=2, max_vertical=none ,min_region_blocks=4,tracking=false"
+    assert (preset.spreads, preset.max_vertical, preset.min_region_blocks, preset.tracking) == (2.0, None, 4, False)
+    assert isinstance(preset.spreads, float)
+    assert preset.min_residual == PRESETS["default"].min_residual  # the rest is the base preset's
+    dis = parse_configuration("dis-default:hold=1").detector
+    assert dis["backend"] == "opencv-dis" and dis["preset"].hold == 1
+    assert parse_configuration("paper:hold=3").detector["preset"].hold == 3
+    assert list(resolve_configurations(["default", "default:hold=1"])) == ["default", "default:hold=1"]
+    for text, error, message in (
+            ("nope:hold=1", ValueError, "configuration must be one of"),
+            ("default:spread=2", ValueError, "'spread' is not a preset setting"),
+            ("default:hold", ValueError, "each setting must be FIELD=VALUE"),
+            ("default:hold=1,hold=2", ValueError, "'hold' is set twice"),
+            ("default:name=x", ValueError, "'name' is not a preset setting"),
+            ("default:spreads=-1", ValueError, "spreads must be a finite number >= 0"),
+            ("default:min_region_blocks=2.5", TypeError, "min_region_blocks must be an integer"),
+            ("default:obstacles=blobs", ValueError, "obstacles must be one of")):
+        with pytest.raises(error, match=message):
+            parse_configuration(text)
+
+
 def test_bad_input_fails_before_any_work(sequences):
     never = Sequence("never", frames=lambda: pytest.fail("frames read"), frame_count=5, fps=10.0, truth={})
     with pytest.raises(ValueError, match="configuration 'bad': block_size"):

@@ -28,7 +28,8 @@ from pathlib import Path
 
 from ..backends import BackendUnavailableError
 from ..evaluation import report
-from ..evaluation.configs import CONFIGURATIONS, DEFAULT_SELECTION, resolve_configurations, with_backend
+from ..evaluation.configs import (CONFIGURATIONS, DEFAULT_SELECTION, parse_configuration, resolve_configurations,
+                                  with_backend)
 from ..evaluation.groundtruth import GroundTruthError
 from ..evaluation.real import CATALOGUE, DATA_ENVIRONMENT, data_folder, present_clips, real_sequences
 from ..evaluation.recordings import load_sequence
@@ -48,9 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a MOTChallenge or OTB folder, a DAVIS sequence folder, or a video or image folder "
                              "with NAME.gt.txt beside it")
     group = parser.add_argument_group("what runs")
-    group.add_argument("--config", action="append", metavar="NAME",
+    group.add_argument("--config", action="append", metavar="NAME[:FIELD=VALUE,...]",
                        help=f"a configuration, repeatable: {', '.join(CONFIGURATIONS)} "
-                            f"(default: {', '.join(DEFAULT_SELECTION)})")
+                            f"(default: {', '.join(DEFAULT_SELECTION)}); after a colon, preset settings "
+                            f"changed, e.g. default:spreads=2.5,max_vertical=none")
     group.add_argument("--generated", choices=SUITES, help="a generated suite (default: small, when nothing else runs)")
     group.add_argument("--seed", type=int, default=0, help="seed of the generated suite (0)")
     group.add_argument("--data", metavar="DIR",
@@ -108,8 +110,10 @@ def _check_arguments(args) -> None:
     except (TypeError, ValueError) as exc:
         raise _Failure("--" + str(exc).replace("_", "-", 1), 2) from None
     for name in args.config or ():
-        if name not in CONFIGURATIONS:
-            raise _Failure(f"--config must be one of {list(CONFIGURATIONS)}, got {name!r}", 2)
+        try:
+            parse_configuration(name)
+        except (TypeError, ValueError) as exc:
+            raise _Failure(f"--config: {exc}", 2) from None
     if args.config and len(set(args.config)) != len(args.config):
         raise _Failure(f"--config names a configuration twice: {args.config}", 2)
 
