@@ -9,19 +9,20 @@ both; every default below says why it is what it is.
 
 A preset is a frozen dataclass: make a variant with
 ``dataclasses.replace(bbme.PRESETS["default"], uniqueness=10)`` and pass it as
-``Detector(preset=...)``.
+``Detector(preset=...)``, or name it as text, ``Detector(preset="default:uniqueness=10")``
+(:func:`resolve_preset`), which the command line and the ROS node take too.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from .params import check_int
 from .stages.egomotion import ORDERS
 
-__all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "resolve_preset"]
+__all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "resolve_preset", "with_settings"]
 
 BACKGROUNDS = ("peak", "fit")
 OBSTACLE_RULES = ("columns", "regions")
@@ -174,12 +175,70 @@ PRESETS: dict[str, Preset] = {
 DEFAULT_PRESET = "default"
 
 
+def _setting_value(text: str):
+    """A setting written as text: ``none``, ``true``/``false``, an int, a float, or else the word itself."""
+    word = text.strip()
+    if word.lower() == "none":
+        return None
+    if word.lower() in ("true", "false"):
+        return word.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(word)
+        except ValueError:
+            pass
+    return word
+
+
+#: Fields that name a preset rather than tune it.
+_NAMING_FIELDS = ("name", "description")
+
+
+def with_settings(preset: Preset, settings: str, *, name: str | None = None) -> Preset:
+    """``preset`` with the fields that ``settings`` (``"FIELD=VALUE,FIELD=VALUE"``) give replaced.
+
+    Values are numbers, ``true``/``false``, ``none`` or words; an int is
+    accepted where the field holds a float. The result is named ``name``
+    (default ``"<preset's name>:<settings>"``) and checked as any preset is.
+
+    Raises
+    ------
+    ValueError
+        A malformed setting, a field that is not a setting, one set twice, or
+        a value the preset refuses.
+    TypeError
+        A value of the wrong kind for its field.
+    """
+    name = f"{preset.name}:{settings}" if name is None else name
+    allowed = [f.name for f in fields(Preset) if f.name not in _NAMING_FIELDS]
+    changes = {}
+    for item in settings.split(","):
+        key, equals, value = (part.strip() for part in item.partition("="))
+        if not equals or not key:
+            raise ValueError(f"preset {name!r}: each setting must be FIELD=VALUE, got {item.strip()!r}")
+        if key not in allowed:
+            raise ValueError(f"preset {name!r}: {key!r} is not a preset setting; one of {sorted(allowed)}")
+        if key in changes:
+            raise ValueError(f"preset {name!r}: {key!r} is set twice")
+        value = _setting_value(value)
+        if isinstance(getattr(preset, key), float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        changes[key] = value
+    try:
+        return replace(preset, name=name, description=f"{preset.name} with {settings}", **changes)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"preset {name!r}: {exc}") from None
+
+
 def resolve_preset(preset) -> Preset:
-    """A :class:`Preset` from a name in :data:`PRESETS` or a :class:`Preset` itself."""
+    """A :class:`Preset` from a name in :data:`PRESETS`, a :class:`Preset` itself, or a name with settings
+    changed after a colon: ``"default:max_vertical=0.25,hold=8"`` (see :func:`with_settings`)."""
     if isinstance(preset, Preset):
         return preset
     if not isinstance(preset, str):
         raise TypeError(f"preset must be a preset name or a bbme.Preset, got {type(preset).__name__} {preset!r}")
-    if preset not in PRESETS:
-        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {preset!r}")
-    return PRESETS[preset]
+    base, colon, settings = preset.partition(":")
+    if base not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)} (with FIELD=VALUE settings after a colon), "
+                         f"got {preset!r}")
+    return with_settings(PRESETS[base], settings, name=preset) if colon else PRESETS[base]

@@ -248,6 +248,8 @@ def bad_inputs(tmp_path):
     (["{clip}", "--path-width", "1.5"], 2, "--path-width"),
     (["{clip}", "--max-frames", "1"], 2, "--max-frames"),
     (["{clip}", "--backend", "nonesuch"], 2, "--backend"),
+    (["{clip}", "--preset", "default:holds=2"], 2, "--preset 'default:holds=2': 'holds' is not a preset"),
+    (["{clip}", "--preset", "fastest"], 2, "--preset must be one of ['default', 'paper']"),
 ])
 def test_failures_give_one_clear_line(bad_inputs, clip_video, args, status, words):
     args = [a.format(d=bad_inputs, clip=clip_video) for a in args]

@@ -321,6 +321,41 @@ def test_presets_validate_and_resolve():
     assert PRESETS["paper"].frame_gap(30) == 1
 
 
+def test_a_preset_named_with_settings_changed():
+    tuned = resolve_preset("default:max_vertical=0.25, hold=8,tracking=true,spreads=3")
+    assert tuned == replace(PRESETS["default"], name="default:max_vertical=0.25, hold=8,tracking=true,spreads=3",
+                            description="default with max_vertical=0.25, hold=8,tracking=true,spreads=3",
+                            max_vertical=0.25, hold=8, spreads=3.0)
+    assert isinstance(tuned.spreads, float) and resolve_preset("default:max_vertical=none").max_vertical is None
+    assert resolve_preset("paper:min_region_blocks=4").background == "peak"
+    for text, error, message in (
+            ("fastest:hold=2", ValueError, "preset must be one of"),
+            ("default:", ValueError, "each setting must be FIELD=VALUE, got ''"),
+            ("default:hold", ValueError, "each setting must be FIELD=VALUE"),
+            ("default:holds=2", ValueError, "'holds' is not a preset setting"),
+            ("default:description=x", ValueError, "'description' is not a preset setting"),
+            ("default:hold=2,hold=3", ValueError, "'hold' is set twice"),
+            ("default:hold=0", ValueError, "preset 'default:hold=0': hold must be"),
+            ("default:hold=2.5", TypeError, "hold must be an integer"),
+            ("default:fit_terms=4", ValueError, "fit_terms must be one of"),
+            ("default:max_vertical=high", ValueError, "max_vertical must be None or a finite number")):
+        with pytest.raises(error, match=message):
+            resolve_preset(text)
+
+
+def test_a_detector_takes_a_preset_named_with_settings():
+    clip = list(SyntheticClip(4, height=96, width=128, seed=2))
+    named = bbme.Detector(backend="numpy", scale=1, search_range=8, preset="default:hold=1,min_region_blocks=3")
+    given = bbme.Detector(backend="numpy", scale=1, search_range=8,
+                          preset=replace(PRESETS["default"], hold=1, min_region_blocks=3))
+    assert named.preset.hold == 1 and named.preset.min_region_blocks == 3
+    for frame in clip:
+        a, b = named.process(frame), given.process(frame)
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert a.obstacles == b.obstacles and np.array_equal(a.mask, b.mask)
+
+
 # -- the time baseline ------------------------------------------------------------------------------
 
 def test_each_frame_is_compared_with_the_frame_gap_before_it():

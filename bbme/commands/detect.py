@@ -60,7 +60,7 @@ from .. import render
 from ..backends import BackendUnavailableError
 from ..backends.fallback import DeviceFaultError
 from ..detector import Detector
-from ..presets import DEFAULT_PRESET, PRESETS
+from ..presets import DEFAULT_PRESET
 from ..records import frame_record
 from ..sources.pacing import paced
 from ..outputs import check_outputs
@@ -82,9 +82,11 @@ DEFAULT_FPS = 25.0
 def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of :class:`bbme.Detector` and of :func:`bbme.steer`."""
     group = parser.add_argument_group("detector")
-    group.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS),
+    group.add_argument("--preset", default=DEFAULT_PRESET, metavar="NAME[:FIELD=VALUE,...]",
                        help="which stages run: 'default' (match confidence, ego-motion, tracking, steering with "
-                            f"hysteresis) or 'paper' (Kim & Do's rule exactly); {DEFAULT_PRESET!r} if not given")
+                            f"hysteresis) or 'paper' (Kim & Do's rule exactly); {DEFAULT_PRESET!r} if not given. "
+                            "Settings of the preset may follow a colon: default:max_vertical=0.25,hold=8 "
+                            "(the fields of bbme.Preset)")
     group.add_argument("--backend", default="auto",
                        help="backend name (see 'bbme backends'), or 'auto' for the fastest here (default)")
     group.add_argument("--variant", default=None, help="kernel variant (default: the backend's fastest)")

@@ -7,11 +7,11 @@ mapping ``name -> keyword arguments`` (or :class:`Configuration`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Mapping
 
-from ..presets import PRESETS, Preset, resolve_preset
+from ..presets import PRESETS, Preset, resolve_preset, with_settings
 from ..steering import steer
 
 __all__ = ["Configuration", "CONFIGURATIONS", "DEFAULT_SELECTION", "parse_configuration", "resolve_configurations",
@@ -69,32 +69,13 @@ CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
 DEFAULT_SELECTION = ("paper", "default", "dis-paper", "dis-default")
 
 
-#: Preset fields a configuration name may not set: they name the preset, they do not tune it.
-_NAMING_FIELDS = ("name", "description")
-
-
-def _setting_value(text: str):
-    """A preset setting written on the command line: ``none``, ``true``/``false``, an int, a float or a word."""
-    lowered = text.strip().lower()
-    if lowered == "none":
-        return None
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text.strip()
-
-
 def parse_configuration(text: str) -> Configuration:
     """A named configuration, or one with some of its preset's settings changed.
 
     ``"default"`` is :data:`CONFIGURATIONS` ``["default"]``;
     ``"default:spreads=2.5,min_region_blocks=4"`` is the same configuration
-    with those :class:`~bbme.Preset` fields replaced (values: numbers,
-    ``true``/``false``, ``none``, words), named by the whole text, so that
+    with those :class:`~bbme.Preset` fields replaced
+    (:func:`bbme.presets.with_settings`), named by the whole text, so that
     every variant a study measures can be run again from its name.
 
     Raises
@@ -108,31 +89,17 @@ def parse_configuration(text: str) -> Configuration:
     """
     if not isinstance(text, str):
         raise TypeError(f"configuration must be a string, got {type(text).__name__} {text!r}")
-    base_name, _, settings = text.partition(":")
+    base_name, colon, settings = text.partition(":")
     if base_name not in CONFIGURATIONS:
         raise ValueError(f"configuration must be one of {sorted(CONFIGURATIONS)}, got {base_name!r}")
     base = CONFIGURATIONS[base_name]
-    if not _:
+    if not colon:
         return base
     preset = resolve_preset(base.detector.get("preset", "default"))
-    names = {f.name for f in fields(Preset)} - set(_NAMING_FIELDS)
-    changes = {}
-    for item in settings.split(","):
-        key, equals, value = (part.strip() for part in item.partition("="))
-        if not equals or not key:
-            raise ValueError(f"configuration {text!r}: each setting must be FIELD=VALUE, got {item!r}")
-        if key not in names:
-            raise ValueError(f"configuration {text!r}: {key!r} is not a preset setting; one of {sorted(names)}")
-        if key in changes:
-            raise ValueError(f"configuration {text!r}: {key!r} is set twice")
-        changes[key] = _setting_value(value)
-        if isinstance(getattr(preset, key), float) and isinstance(changes[key], int) \
-                and not isinstance(changes[key], bool):
-            changes[key] = float(changes[key])
     try:
-        tuned = replace(preset, name=text, description=f"{preset.name} with {settings}", **changes)
+        tuned = with_settings(preset, settings, name=text)
     except (TypeError, ValueError) as exc:
-        raise type(exc)(f"configuration {text!r}: {exc}") from None
+        raise type(exc)(str(exc).replace(f"preset {text!r}", f"configuration {text!r}", 1)) from None
     return Configuration(text, MappingProxyType({**base.detector, "preset": tuned}),
                          f"{base.description}; with {settings}")
 
