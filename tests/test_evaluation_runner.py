@@ -120,17 +120,14 @@ def test_a_configuration_with_preset_settings_changed():
     assert dis["backend"] == "opencv-dis" and dis["preset"].hold == 1
     assert parse_configuration("paper:hold=3").detector["preset"].hold == 3
     assert list(resolve_configurations(["default", "default:hold=1"])) == ["default", "default:hold=1"]
-    for text, error, message in (
-            ("nope:hold=1", ValueError, "configuration must be one of"),
-            ("default:spread=2", ValueError, "'spread' is not a preset setting"),
-            ("default:hold", ValueError, "each setting must be FIELD=VALUE"),
-            ("default:hold=1,hold=2", ValueError, "'hold' is set twice"),
-            ("default:name=x", ValueError, "'name' is not a preset setting"),
-            ("default:spreads=-1", ValueError, "spreads must be a finite number >= 0"),
-            ("default:min_region_blocks=2.5", TypeError, "min_region_blocks must be an integer"),
-            ("default:obstacles=blobs", ValueError, "obstacles must be one of")):
-        with pytest.raises(error, match=message):
-            parse_configuration(text)
+    # The settings themselves are read by bbme.presets.with_settings (tests/test_stages.py); here, that a
+    # configuration's errors name the configuration and keep their kind.
+    with pytest.raises(ValueError, match="configuration must be one of"):
+        parse_configuration("nope:hold=1")
+    with pytest.raises(ValueError, match=r"configuration 'default:spread=2': 'spread' is not a preset setting"):
+        parse_configuration("default:spread=2")
+    with pytest.raises(TypeError, match=r"configuration 'default:hold=2.5': hold must be an integer"):
+        parse_configuration("default:hold=2.5")
 
 
 def test_bad_input_fails_before_any_work(sequences):

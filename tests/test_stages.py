@@ -338,6 +338,9 @@ def test_a_preset_named_with_settings_changed():
             ("default:hold=0", ValueError, "preset 'default:hold=0': hold must be"),
             ("default:hold=2.5", TypeError, "hold must be an integer"),
             ("default:fit_terms=4", ValueError, "fit_terms must be one of"),
+            ("default:name=x", ValueError, "'name' is not a preset setting"),
+            ("default:spreads=-1", ValueError, "spreads must be a finite number >= 0"),
+            ("default:obstacles=blobs", ValueError, "obstacles must be one of"),
             ("default:max_vertical=high", ValueError, "max_vertical must be None or a finite number")):
         with pytest.raises(error, match=message):
             resolve_preset(text)
