@@ -175,6 +175,8 @@ def test_tables_and_json_are_well_formed(tiny_report, tmp_path):
     text = benchmark.format_report(tiny_report, markdown=True)
     assert "Machine:" in text and "Versions:" in text and "`test`" in text and "default preset" in text
 
+    assert "Thread settings in the environment: " in text
+
     path = tmp_path / "bench.json"
     tiny_report.write_json(str(path))
     data = json.loads(path.read_text())
@@ -343,3 +345,16 @@ def test_cli_fail_below_triggers_on_a_kernel_backend(capsys):
     assert main(args + ["--fail-below", "1e9"]) == 1
     assert "below --fail-below" in capsys.readouterr().err
     assert main(args + ["--fail-below", "0.001"]) == 0
+
+
+def test_the_machine_record_names_the_thread_settings(monkeypatch, tiny_report):
+    from bbme.benchmark.machine import THREAD_VARIABLES, machine_info
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    assert machine_info()["thread_settings"] == {}
+    monkeypatch.setenv("POCL_MAX_PTHREAD_COUNT", "1")
+    record = machine_info()
+    assert record["thread_settings"] == {"POCL_MAX_PTHREAD_COUNT": "1"}
+    text = benchmark.format_report(replace(tiny_report, machine=record), markdown=True)
+    assert "Thread settings in the environment: POCL_MAX_PTHREAD_COUNT=1." in text

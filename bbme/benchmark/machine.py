@@ -14,7 +14,7 @@ import numpy as np
 from .. import __version__
 from ..backends import get_backend
 
-__all__ = ["machine_info", "versions", "source_revision", "load_average", "rss_bytes", "copy_bandwidth"]
+__all__ = ["machine_info", "thread_settings", "versions", "source_revision", "load_average", "rss_bytes", "copy_bandwidth"]
 
 
 def _cpu_model() -> str:
@@ -36,6 +36,17 @@ def load_average() -> list[float] | None:
         return None
 
 
+#: Environment variables that set how many threads a backend's runtime uses: a figure means
+#: little without them (PoCL's pthread device, Warp's and NumPy's BLAS, OpenCV).
+THREAD_VARIABLES = ("POCL_MAX_PTHREAD_COUNT", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                    "OPENCV_FOR_THREADS_NUM")
+
+
+def thread_settings() -> dict[str, str]:
+    """The :data:`THREAD_VARIABLES` set in this process's environment, by name."""
+    return {name: os.environ[name] for name in THREAD_VARIABLES if name in os.environ}
+
+
 def machine_info(backend_names: Iterable[str] = ()) -> dict:
     """CPU model and cores, the load average now, and the GPUs named by the backends' descriptions."""
     try:
@@ -51,7 +62,8 @@ def machine_info(backend_names: Iterable[str] = ()) -> dict:
         if backend.kind == "gpu":
             gpus.append(f"{name}: {backend.description}")
     info = {"cpu": _cpu_model(), "logical_cores": os.cpu_count(), "usable_cores": usable,
-            "platform": platform.platform(), "gpus": gpus, "load_average_start": load_average()}
+            "platform": platform.platform(), "gpus": gpus, "load_average_start": load_average(),
+            "thread_settings": thread_settings()}
     try:
         import cv2
 

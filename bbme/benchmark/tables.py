@@ -129,6 +129,11 @@ def copy_lines(report: Report) -> list[str]:
     return lines
 
 
+def _thread_settings(machine: dict) -> str:
+    settings = machine.get("thread_settings") or {}
+    return ", ".join(f"{name}={value}" for name, value in settings.items()) or "none"
+
+
 def format_report(report: Report, *, markdown: bool = False) -> str:
     """The tables as text: the summary per preset, every row, the searches, the steps, the targets, then
     notes and errors. With ``markdown``, headed by the command, machine and versions (for ``bench/results/``)."""
@@ -141,7 +146,8 @@ def format_report(report: Report, *, markdown: bool = False) -> str:
             f"Machine: {mach['cpu']}, {mach['usable_cores']} usable cores of {mach['logical_cores']}, "
             f"{mach['platform']}" + (f"; GPUs: {'; '.join(mach['gpus'])}" if mach["gpus"] else "; no GPU"),
             "", "Versions: " + ", ".join(f"{k} {v}" for k, v in ver.items()), "",
-            f"OpenCV threads: {mach.get('opencv_threads', '-')} (OpenCV's default). Load average (1, 5, 15 min) "
+            f"OpenCV threads: {mach.get('opencv_threads', '-')} (OpenCV's default). Thread settings in the "
+            f"environment: {_thread_settings(mach)}. Load average (1, 5, 15 min) "
             f"at the start {mach.get('load_average_start')}, at each round's start "
             f"{mach.get('load_average_rounds')}, at the end {mach.get('load_average_end')}.", "",
         ]
