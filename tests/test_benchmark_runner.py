@@ -174,7 +174,6 @@ def test_tables_and_json_are_well_formed(tiny_report, tmp_path):
     assert len(step_rows) == len(BASELINES)
     text = benchmark.format_report(tiny_report, markdown=True)
     assert "Machine:" in text and "Versions:" in text and "`test`" in text and "default preset" in text
-
     assert "Thread settings in the environment: " in text
 
     path = tmp_path / "bench.json"

@@ -14,7 +14,8 @@ import numpy as np
 from .. import __version__
 from ..backends import get_backend
 
-__all__ = ["machine_info", "thread_settings", "versions", "source_revision", "load_average", "rss_bytes", "copy_bandwidth"]
+__all__ = ["machine_info", "thread_settings", "versions", "source_revision", "load_average", "rss_bytes",
+           "copy_bandwidth"]
 
 
 def _cpu_model() -> str:
@@ -37,7 +38,7 @@ def load_average() -> list[float] | None:
 
 
 #: Environment variables that set how many threads a backend's runtime uses: a figure means
-#: little without them (PoCL's pthread device, Warp's and NumPy's BLAS, OpenCV).
+#: little without them (PoCL's pthread device, OpenMP and the BLAS libraries under NumPy, OpenCV).
 THREAD_VARIABLES = ("POCL_MAX_PTHREAD_COUNT", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                     "OPENCV_FOR_THREADS_NUM")
 
