@@ -92,7 +92,7 @@ def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
 
 @pytest.mark.parametrize("size", [1, 2, 3, 10, 11, 1200, 1201])
 def test_the_fits_median_is_numpys(size):
-    # The fit's own median (one partition) is np.median exactly, for odd and even counts and with ties.
+    # The fit's own median (one sort) is np.median exactly, for odd and even counts and with ties.
     from bbme.stages.egomotion import _median
 
     values = np.random.default_rng(size).integers(-3, 4, size).astype(np.float64) + 0.25 * (size % 2)
@@ -111,10 +111,12 @@ def test_the_fits_normal_equations_are_the_weighted_least_squares_ones(terms):
     used = np.flatnonzero(rng.random(1200) < 0.7)
     weights = rng.random(used.size)
     a_t = design.terms.take(used, axis=1)
-    sums = design.products.take(used, axis=1) @ weights
-    np.testing.assert_allclose(sums[design.where], (a_t * weights) @ a_t.T, rtol=1e-12)
+    pairs = design.pairs
+    sums = weights @ design.table.take(used, axis=0)
+    np.testing.assert_allclose(sums[:pairs][design.where], (a_t * weights) @ a_t.T, rtol=1e-12)
+    np.testing.assert_allclose(sums[pairs:], a_t @ weights, rtol=1e-12)
     assert design.where.shape == (terms, terms) and (design.where == design.where.T).all()
-    assert design.products.shape == (terms * (terms + 1) // 2, 1200)
+    assert design.table.shape == (1200, terms * (terms + 1) // 2 + terms) and pairs == terms * (terms + 1) // 2
 
 
 def test_fit_needs_enough_blocks_and_fits_fewer_terms_with_few():

@@ -106,8 +106,9 @@ class _Design:
     """What a fit of ``terms`` terms on one block grid needs besides the motions, computed once."""
 
     terms: np.ndarray  # (terms, blocks): each term at each block centre
-    products: np.ndarray  # (pairs, blocks): each unordered pair of terms multiplied, at each block
-    where: np.ndarray  # (terms, terms): the row of ``products`` that gives the normal matrix's entry
+    table: np.ndarray  # (blocks, pairs + terms): per block, each unordered pair of terms multiplied, then each term
+    pairs: int  # how many of ``table``'s columns are pairs
+    where: np.ndarray  # (terms, terms): the column of ``table`` that gives the normal matrix's entry
     ridge: np.ndarray  # (terms, terms)
 
 
@@ -123,27 +124,32 @@ def _vertical_terms(grid_height: int, grid_width: int) -> np.ndarray:
 @lru_cache(maxsize=64)
 def _design(grid_height: int, grid_width: int, terms: int) -> _Design:
     # The normal equations of each iteration are weighted sums of per-block products that do
-    # not change (the terms' pairwise products, and each term times the motion): one
-    # matrix-vector product per iteration gives them all.
+    # not change (the terms' pairwise products for the matrix, the terms for the right-hand
+    # side, weighted by weight times motion): one small matrix product per iteration gives them
+    # all. Block-major, so that gathering the confident blocks copies whole rows.
     rows = _terms_by_block(grid_height, grid_width)[:terms]
     first, second = np.triu_indices(terms)
     where = np.empty((terms, terms), dtype=np.intp)
     where[first, second] = where[second, first] = np.arange(first.size)
-    design = _Design(rows, rows[first] * rows[second], where, 1e-9 * np.eye(terms))
-    for array in (design.products, design.where, design.ridge):
+    table = np.ascontiguousarray(np.vstack([rows[first] * rows[second], rows]).T)
+    design = _Design(rows, table, int(first.size), where, 1e-9 * np.eye(terms))
+    for array in (design.table, design.where, design.ridge):
         array.setflags(write=False)
     return design
 
 
 def _median(values: np.ndarray) -> float:
-    """The median of a non-empty 1-D array (``np.median`` without its generality, which costs more here)."""
+    """The median of a non-empty 1-D array, as ``np.median`` gives it.
+
+    A sort, not a partition: motions are integers, and a selection over
+    values with many ties costs several times a (vectorised) sort of them.
+    """
     n = values.size
     half = n // 2
-    ordered = np.partition(values, half)
+    ordered = np.sort(values)
     if n % 2:
         return float(ordered[half])
-    # The largest of the lower half is the other middle value: one partition instead of two.
-    return float(ordered[:half].max() + ordered[half]) / 2
+    return float(ordered[half - 1] + ordered[half]) / 2
 
 
 def _spread(residuals: np.ndarray, floor: float) -> float:
@@ -179,30 +185,33 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         return None
     terms = max(t for t in ORDERS if t <= max_terms and (t == 1 or count >= BLOCKS_PER_TERM * t))
     design = _design(*motion.shape, terms)
-    a_t, u = design.terms.take(used, axis=1), motion.ravel().take(used).astype(np.float64)
-    pairs = design.products.shape[0]
-    products = np.empty((pairs + terms, count))
-    design.products.take(used, axis=1, out=products[:pairs])
-    np.multiply(a_t, u, out=products[pairs:])
+    pairs = design.pairs
+    products = design.table.take(used, axis=0)  # (count, pairs + terms)
+    a = products[:, pairs:]  # (count, terms): the design matrix
+    u = motion.ravel().take(used).astype(np.float64)
+    # Row 0: the weights, for the normal matrix; row 1: the weights times the motions, for the right-hand side.
+    weighted = np.empty((2, count))
     p = np.zeros(terms)
     p[0] = _median(u)
     for _ in range(ITERATIONS):
-        residuals = u - p @ a_t
+        residuals = u - a @ p
         z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
-        weights = np.maximum(1 - z * z, 0.0)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
+        weights = weighted[0]
+        np.maximum(1 - z * z, 0.0, out=weights)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
         weights *= weights
         if np.count_nonzero(weights) < terms:
             break
-        sums = products @ weights
+        np.multiply(weights, u, out=weighted[1])
+        sums = weighted @ products
         # LAPACK's gesv, as np.linalg.solve calls it, without the wrapper's checks (a fifth of the fit's time).
-        _, _, updated, info = _gesv()(sums[design.where] + design.ridge, sums[pairs:])
+        _, _, updated, info = _gesv()(sums[0, :pairs][design.where] + design.ridge, sums[1, pairs:])
         if info:
             break
         converged = max(map(abs, (updated - p).tolist())) < TOLERANCE
         p = updated
         if converged:
             break
-    residuals = u - p @ a_t
+    residuals = u - a @ p
     spread = _spread(residuals, spread_floor)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))
     field = (p @ design.terms).reshape(motion.shape)
