@@ -143,7 +143,7 @@ class _StreamingBase:
 
     def _check_shape(self, shape: tuple[int, ...], name: str) -> Geometry:
         if self._geometry is None:
-            return self.params.geometry(shape)
+            return self.params.geometry(shape, vertical_range=self.preset.vertical_range)
         if tuple(shape) != self._geometry.frame_shape:
             raise ValueError(
                 f"{name} must keep the stream's shape {self._geometry.frame_shape}, got {tuple(shape)}; "

@@ -19,6 +19,7 @@ __all__ = ["Params", "Geometry", "AUTO_SCALE", "PROCESSED_WIDTH", "auto_scale", 
 MAX_BLOCK_SIZE = 2048
 MAX_SEARCH_RANGE = 4096
 MAX_SCALE = 64
+MAX_VERTICAL_RANGE = 64
 #: ``scale=AUTO_SCALE``: the scale is chosen from the frame's width (:func:`auto_scale`).
 AUTO_SCALE = 0
 #: The processed width the pixel settings are made for: the paper's 640 x 480 camera at scale 2. Block
@@ -86,8 +87,13 @@ class Params:
         object.__setattr__(self, "scale", check_int("scale", self.scale, minimum=0, maximum=MAX_SCALE))
         object.__setattr__(self, "min_column_blocks", check_int("min_column_blocks", self.min_column_blocks, minimum=1))
 
-    def geometry(self, frame_shape: tuple[int, ...]) -> "Geometry":
-        """The geometry of frames of ``frame_shape`` (H, W) or (H, W, 3)."""
+    def geometry(self, frame_shape: tuple[int, ...], *, vertical_range: int = 0) -> "Geometry":
+        """The geometry of frames of ``frame_shape`` (H, W) or (H, W, 3).
+
+        ``vertical_range`` is the largest shift of the vertical registration
+        (``docs/ALGORITHM.md`` step 3b), in processed rows; 0 leaves it out.
+        """
+        vertical_range = check_int("vertical_range", vertical_range, minimum=0, maximum=MAX_VERTICAL_RANGE)
         height, width = int(frame_shape[0]), int(frame_shape[1])
         channels = 1 if len(frame_shape) == 2 else int(frame_shape[2])
         scale = self.scale or auto_scale(width)
@@ -103,6 +109,7 @@ class Params:
             height=height, width=width, channels=channels, scale=scale,
             proc_height=proc_h, proc_width=proc_w, block_size=s,
             search_range=self.search_range, grid_height=proc_h // s, grid_width=proc_w // s,
+            vertical_range=vertical_range,
         )
 
 
@@ -113,7 +120,9 @@ class Geometry:
     ``height x width x channels`` is the input frame; ``proc_height x
     proc_width`` the grey frame after downscaling by ``scale`` (cropped to a
     multiple of it); ``grid_height x grid_width`` the block grid, which drops a
-    partial block at the right or bottom edge.
+    partial block at the right or bottom edge. ``vertical_range`` is the
+    largest shift of the vertical registration of the previous frame before
+    the search (step 3b; 0: none).
     """
 
     height: int
@@ -126,6 +135,7 @@ class Geometry:
     search_range: int
     grid_height: int
     grid_width: int
+    vertical_range: int = 0
 
     @property
     def frame_shape(self) -> tuple[int, ...]:
@@ -134,6 +144,16 @@ class Geometry:
     @property
     def grid_shape(self) -> tuple[int, int]:
         return (self.grid_height, self.grid_width)
+
+    @property
+    def searched_rows(self) -> int:
+        """Processed rows the block search reads: ``grid_height * block_size``."""
+        return self.grid_height * self.block_size
+
+    @property
+    def shifts(self) -> int:
+        """Vertical shifts the registration weighs: ``2 * vertical_range + 1``."""
+        return 2 * self.vertical_range + 1
 
     @property
     def bins(self) -> int:

@@ -19,7 +19,7 @@ import math
 import numbers
 from dataclasses import dataclass, fields, replace
 
-from .params import check_int
+from .params import MAX_VERTICAL_RANGE, check_int
 from .stages.egomotion import ORDERS
 
 __all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "resolve_preset", "with_settings"]
@@ -43,6 +43,10 @@ class Preset:
         the one ``round(fps * baseline_s)`` frames before it (at least one);
         ``None``, or a detector without a frame rate, compares consecutive
         frames, as the paper does.
+    vertical_range : int
+        Largest shift, in processed rows, of the vertical registration of
+        the previous frame before the search (``docs/ALGORITHM.md`` step 3b:
+        a camera that nods moves every row alike); 0 leaves it out.
     uniqueness : int
         Percent by which every candidate more than a pixel from the winner
         must be worse than the winner (StereoBM's ``uniquenessRatio``).
@@ -95,6 +99,7 @@ class Preset:
     description: str
     confidence: bool = False
     baseline_s: float | None = None
+    vertical_range: int = 0
     uniqueness: int = 15
     distinctness: int = 50
     min_texture: int = 2
@@ -120,6 +125,7 @@ class Preset:
     def __post_init__(self) -> None:
         for name in ("uniqueness", "distinctness", "min_texture", "min_fit_blocks", "region_bridge"):
             check_int(name, getattr(self, name), minimum=0)
+        check_int("vertical_range", self.vertical_range, minimum=0, maximum=MAX_VERTICAL_RANGE)
         for name in ("min_region_blocks", "confirm_hits", "confirm_window", "hold"):
             check_int(name, getattr(self, name), minimum=1)
         check_int("max_misses", self.max_misses, minimum=0)
@@ -166,8 +172,8 @@ PRESETS: dict[str, Preset] = {
     "default": Preset(
         "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
                    "and steering with hysteresis",
-        confidence=True, baseline_s=0.1, background="fit", max_vertical=0.5, obstacles="regions",
-        min_region_blocks=6, tracking=True, hold=5),
+        confidence=True, baseline_s=0.1, vertical_range=3, background="fit", max_vertical=0.5,
+        obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }
 
 

@@ -15,6 +15,7 @@ from .result import Obstacle
 
 __all__ = [
     "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
+    "searched_rows", "row_sums", "shift_costs", "vertical_shift", "register_rows", "registered_previous",
     "block_match", "runner_up", "texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
     "find_obstacles", "reduce",
 ]
@@ -69,6 +70,69 @@ def motion_order(search_range: int) -> list[int]:
     for m in range(1, search_range + 1):
         order += [-m, m]
     return order
+
+
+def searched_rows(height: int, block_size: int) -> int:
+    """Rows of a processed frame of ``height`` rows that the block search reads: whole block rows."""
+    return height // block_size * block_size
+
+
+def row_sums(frame: np.ndarray, rows: int) -> np.ndarray:
+    """Step 3b: the sum of each of the first ``rows`` rows of a processed frame, (rows,) int64."""
+    return frame[:rows].astype(np.int64).sum(axis=1)
+
+
+def shift_costs(prev_sums: np.ndarray, cur_sums: np.ndarray, vertical_range: int) -> np.ndarray:
+    """Step 3b: per half of the searched rows and per shift, how badly the row sums disagree.
+
+    Returns (2, 2 * D + 1) int64, ``D = vertical_range``: row 0 the top half
+    ``D <= y < n // 2``, row 1 the bottom half ``n // 2 <= y < n - D``
+    (``n`` searched rows), column ``k`` the shift ``motion_order(D)[k]``::
+
+        cost[half, k] = sum over the half's rows y of |cur_sums[y] - prev_sums[y + dy_k]|
+
+    The margins of ``D`` rows keep every ``y + dy`` inside the frame; a half
+    with no rows costs 0 at every shift.
+    """
+    n, half = len(cur_sums), len(cur_sums) // 2
+    costs = np.zeros((2, 2 * vertical_range + 1), np.int64)
+    for h, (lo, hi) in enumerate(((vertical_range, half), (half, n - vertical_range))):
+        for k, dy in enumerate(motion_order(vertical_range)):
+            if hi > lo:
+                costs[h, k] = np.abs(cur_sums[lo:hi] - prev_sums[lo + dy:hi + dy]).sum()
+    return costs
+
+
+def vertical_shift(costs: np.ndarray) -> int:
+    """Step 3b: the rows the previous frame moves by, from :func:`shift_costs`.
+
+    Each half's shift is its cheapest, the smaller :func:`motion_rank` winning
+    ties; where the two halves agree that is the shift, else 0 (a nod moves
+    both halves alike, driving forward moves them apart).
+    """
+    order = motion_order((costs.shape[1] - 1) // 2)
+    top, bottom = (order[int(np.argmin(costs[h]))] for h in (0, 1))  # argmin: the first, lowest rank
+    return top if top == bottom else 0
+
+
+def register_rows(prev: np.ndarray, dy: int, rows: int) -> np.ndarray:
+    """Step 3b: ``prev`` with its first ``rows`` rows read ``dy`` rows further down, the edge rows repeated.
+
+    ``out[y] = prev[clamp(y + dy, 0, rows - 1)]`` for ``y < rows``; the rows
+    below ``rows``, which no search reads, unchanged. A new array.
+    """
+    out = prev.copy()
+    out[:rows] = prev[np.clip(np.arange(rows) + dy, 0, rows - 1)]
+    return out
+
+
+def registered_previous(prev: np.ndarray, cur: np.ndarray, block_size: int, vertical_range: int) -> np.ndarray:
+    """Step 3b whole: ``prev`` moved vertically onto ``cur`` (``prev`` itself when ``vertical_range`` is 0)."""
+    if vertical_range == 0:
+        return prev
+    rows = searched_rows(cur.shape[0], block_size)
+    dy = vertical_shift(shift_costs(row_sums(prev, rows), row_sums(cur, rows), vertical_range))
+    return register_rows(prev, dy, rows)
 
 
 def block_match(prev: np.ndarray, cur: np.ndarray, block_size: int, search_range: int):
@@ -264,9 +328,10 @@ def reduce(motion: np.ndarray, search_range: int) -> dict:
 
 
 def process_pair(prev_frame: np.ndarray, frame: np.ndarray, geometry: Geometry) -> dict:
-    """Steps 1 to 8 for two input frames; the whole reference pipeline bar step 9."""
-    prev = preprocess(prev_frame, geometry.scale)
+    """Steps 1 to 8 (and 3b where the geometry asks for it) for two input frames; the reference bar step 9."""
     cur = preprocess(frame, geometry.scale)
+    prev = registered_previous(preprocess(prev_frame, geometry.scale), cur, geometry.block_size,
+                               geometry.vertical_range)
     motion, cost = block_match(prev, cur, geometry.block_size, geometry.search_range)
     out = reduce(motion, geometry.search_range)
     out.update(motion=motion, cost=cost)

@@ -95,6 +95,7 @@ class DISStream(Stream):
         self._frames = None
         self._current = [None] * batch
         self._previous = [None] * batch
+        self._searched = [None] * batch  # the previous frames as matched: registered (step 3b) where asked
         self._motion = [None] * batch
         self._reduced = [None] * batch
 
@@ -117,7 +118,9 @@ class DISStream(Stream):
     def match(self):
         g = self.geometry
         for k in range(self.batch):
-            flow = self._dis[k].calc(self._current[k], self._previous[k], None)
+            self._searched[k] = reference.registered_previous(self._previous[k], self._current[k], g.block_size,
+                                                              g.vertical_range)
+            flow = self._dis[k].calc(self._current[k], self._searched[k], None)
             self._motion[k] = flow_to_motion(flow[..., 0], g.block_size, g.search_range,
                                              g.grid_height, g.grid_width, g.proc_width)
 
@@ -129,7 +132,7 @@ class DISStream(Stream):
         out = []
         fields = maps or self.confidence
         for k, (motion, r) in enumerate(zip(self._motion, self._reduced)):
-            previous, current = self._previous[k], self._current[k]
+            previous, current = self._searched[k], self._current[k]
             cost = _block_cost(previous, current, motion, g.block_size) if fields else None
             confident = self.confidence
             out.append(StepOutputs(

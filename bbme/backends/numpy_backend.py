@@ -28,13 +28,14 @@ class ReferenceStream(Stream):
 
     def match(self):
         g = self.geometry
-        pairs = [reference.block_match(p, c, g.block_size, g.search_range)
-                 for p, c in zip(self._previous, self._current)]
+        searched = [reference.registered_previous(p, c, g.block_size, g.vertical_range)
+                    for p, c in zip(self._previous, self._current)]
+        pairs = [reference.block_match(p, c, g.block_size, g.search_range) for p, c in zip(searched, self._current)]
         self._motion = [m for m, _ in pairs]
         self._cost = [c for _, c in pairs]
         if self.confidence:
             self._second = [reference.runner_up(p, c, m, g.block_size, g.search_range)
-                            for p, c, m in zip(self._previous, self._current, self._motion)]
+                            for p, c, m in zip(searched, self._current, self._motion)]
             self._texture = [reference.texture(c, g.block_size) for c in self._current]
 
     def reduce(self):

@@ -187,7 +187,8 @@ class OpenCVSADStream(Stream):
         self._check_open()
         g = self.geometry
         for k in range(self.batch):
-            prev, cur = self._previous[k], self._current[k]
+            cur = self._current[k]
+            prev = reference.registered_previous(self._previous[k], cur, g.block_size, g.vertical_range)
             sads, order = sad_search(prev, cur, g.block_size, g.search_range, out=self._sads)
             best = sads.argmin(axis=0)  # the first least SAD in rank order: the reference's tie-break
             motion = order[best]

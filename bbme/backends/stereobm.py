@@ -160,6 +160,7 @@ class StereoBMStream(Stream):
         self._current = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._previous = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._disparity = [np.empty((g.proc_height, g.proc_width), np.int16) for _ in range(batch)]
+        self._searched = [None] * batch  # the previous frames as searched: registered (step 3b) where asked
         self._motion = [None] * batch
         self._reduced = [None] * batch
 
@@ -200,8 +201,10 @@ class StereoBMStream(Stream):
     def match(self):
         g = self.geometry
         for k in range(self.batch):
+            self._searched[k] = reference.registered_previous(self._previous[k], self._current[k], g.block_size,
+                                                              g.vertical_range)
             # Left = current, right = previous: StereoBM's disparity is then the motion.
-            self._matcher.compute(self._current[k], self._previous[k], self._disparity[k])
+            self._matcher.compute(self._current[k], self._searched[k], self._disparity[k])
             self._motion[k] = disparity_to_motion(self._disparity[k], g.block_size, g.search_range,
                                                   g.grid_height, g.grid_width, g.proc_width)
 
@@ -213,7 +216,7 @@ class StereoBMStream(Stream):
         fields = maps or self.confidence
         out = []
         for k, (motion, r) in enumerate(zip(self._motion, self._reduced)):
-            prev, cur = self._previous[k], self._current[k]
+            prev, cur = self._searched[k], self._current[k]
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],

@@ -28,7 +28,9 @@ class CpuStream(OpenCLStream):
     On CPU devices :meth:`run` does steps 1-4 of a frame in one launch
     (``frame_cpu``: each work-item preprocesses the rows of its block row,
     then searches them), which saves a wake-up of the device's threads per
-    frame; the steps called one by one launch the separate kernels.
+    frame; the steps called one by one launch the separate kernels. A
+    registering stream (step 3b) runs them one by one too: the shift needs
+    the whole current frame before any block is searched.
     """
 
     MATCH_SOURCE = "opencl_cpu.cl"
@@ -80,12 +82,14 @@ class CpuStream(OpenCLStream):
     def _build_match(self):
         super()._build_match()
         self._whole_frame = []
-        if self.is_gpu:
-            return  # one work-item per block row leaves a GPU idle: the steps run separately there
+        if self.is_gpu or self.registration is not None:
+            # One work-item per block row leaves a GPU idle; a registering stream needs the whole
+            # current frame before it searches. The steps run separately there.
+            return
         program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
         for current in (0, 1):
             kernel = cl.Kernel(program, "frame_cpu")
-            kernel.set_args(self.frames_buffer, self.processed[1 - current], self.processed[current], self.maps)
+            kernel.set_args(self.frames_buffer, self.searched(1 - current), self.processed[current], self.maps)
             self._whole_frame.append(Launch(kernel, (self.geometry.grid_height, self.batch), (1, 1)))
 
     def launches(self):

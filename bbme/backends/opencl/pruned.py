@@ -14,8 +14,9 @@ class PrunedStream(OpenCLStream):
     candidate whose bound cannot beat the best so far in (SAD, rank) order is
     skipped, and a SAD is abandoned once its partial sum cannot win. The sums
     come from per-block-row prefix sums of each frame, computed once per frame
-    right after preprocessing and swapped with the frames by :meth:`advance`.
-    The block's motion in the previous frame is tried first, so that the bound
+    right after preprocessing and swapped with the frames by :meth:`advance`;
+    a registering stream (step 3b) computes those of the registered previous
+    frame again before each search. The block's motion in the previous frame is tried first, so that the bound
     is tight from the start on steady motion.
     """
 
@@ -29,10 +30,11 @@ class PrunedStream(OpenCLStream):
         g = self.geometry
         size = 4 * self.batch * g.grid_height * (g.proc_width + 1)
         self.strip_sums = [self.allocate(size) for _ in range(2)]
+        self.registered_strip_sums = self.allocate(size) if self.registration is not None else None
 
     def match_arguments(self, previous, current):
-        return (self.processed[previous], self.processed[current], self.strip_sums[previous],
-                self.strip_sums[current], self.maps)
+        previous_sums = self.strip_sums[previous] if self.registration is None else self.registered_strip_sums
+        return (self.searched(previous), self.processed[current], previous_sums, self.strip_sums[current], self.maps)
 
     def _build_match(self):
         super()._build_match()
@@ -42,14 +44,24 @@ class PrunedStream(OpenCLStream):
             kernel = cl.Kernel(program, "strip_sums")
             kernel.set_args(self.processed[slot], self.strip_sums[slot])
             self._strip_sums.append(Launch(kernel, (self.geometry.grid_height, self.batch), None))
+        self._registered_sums = []
+        if self.registration is not None:
+            kernel = cl.Kernel(program, "strip_sums")
+            kernel.set_args(self.registration.registered, self.registered_strip_sums)
+            self._registered_sums.append(Launch(kernel, (self.geometry.grid_height, self.batch), None))
 
     def launches(self):
-        return super().launches() + self._strip_sums
+        return super().launches() + self._strip_sums + self._registered_sums
+
+    def prepare_search(self):
+        super().prepare_search()
+        for launch in self._registered_sums:
+            launch.enqueue(self.queue)
 
     def preprocess(self):
         super().preprocess()
         self._strip_sums[self._slot].enqueue(self.queue)
 
     def close(self):
-        self._strip_sums = []  # the kernels hold the buffers
+        self._strip_sums = self._registered_sums = []  # the kernels hold the buffers
         super().close()

@@ -20,7 +20,10 @@ the stream is opened (nothing is allocated per frame):
 
 A confidence stream (``docs/ALGORITHM.md`` steps 4b and 4c) builds its
 programs with ``CONFIDENCE`` and the key format of :func:`key_format`
-defined; the other streams' programs hold none of its code.
+defined; the other streams' programs hold none of its code. A stream whose
+geometry has a ``vertical_range`` (step 3b) holds a
+:class:`~bbme.backends.opencl.registration.Registration`, whose moved copy of
+the previous frame is what every variant searches (:meth:`OpenCLStream.searched`).
 """
 
 from __future__ import annotations
@@ -179,6 +182,11 @@ class OpenCLStream(Stream):
             "small": np.zeros((batch, self.small_size), np.int32),
             "maps": np.zeros(maps_shape, np.int32),
         }
+        self.registration = None
+        if g.vertical_range:
+            from .registration import Registration  # it builds on this module's launches
+
+            self.registration = Registration(self)
         self.allocate_extra()
         self._build_pipeline()
         self._build_match()
@@ -205,7 +213,11 @@ class OpenCLStream(Stream):
 
     def match_arguments(self, previous: int, current: int) -> tuple:
         """Arguments of the match kernel when slot ``previous`` holds the previous frame."""
-        return self.processed[previous], self.processed[current], self.maps
+        return self.searched(previous), self.processed[current], self.maps
+
+    def searched(self, previous: int) -> cl.Buffer:
+        """The previous frame as the search reads it: slot ``previous``, or its registered copy (step 3b)."""
+        return self.processed[previous] if self.registration is None else self.registration.registered
 
     # -- construction -------------------------------------------------------------------
     def allocate(self, nbytes: int) -> cl.Buffer:
@@ -284,7 +296,8 @@ class OpenCLStream(Stream):
 
     def launches(self) -> list[Launch]:
         """Every kernel launch the stream may enqueue, for both roles of the processed buffers."""
-        return self._preprocess + self._texture + self._match + self._reduce
+        registration = self.registration.launches() if self.registration is not None else []
+        return self._preprocess + self._texture + registration + self._match + self._reduce
 
     def _warm_up(self) -> None:
         # Some drivers finish compiling a kernel at its first launch (PoCL generates the
@@ -362,10 +375,19 @@ class OpenCLStream(Stream):
         self._preprocess[self._slot].enqueue(self.queue)
         if self._texture:
             self._texture[self._slot].enqueue(self.queue)
+        if self.registration is not None:
+            self.registration.after_preprocess(self.queue, self._slot)
 
     def match(self):
         self._check_open()
+        self.prepare_search()
         self._match[self._slot].enqueue(self.queue)
+
+    def prepare_search(self) -> None:
+        """Enqueue what the search of the current frame reads besides the two frames: the registered
+        previous frame (step 3b), and whatever a variant derives from it."""
+        if self.registration is not None:
+            self.registration.before_search(self.queue, self._slot)
 
     def reduce(self):
         self._check_open()
@@ -492,6 +514,7 @@ class OpenCLStream(Stream):
             self._overlapped.close()
             self._overlapped = None
         self._preprocess = self._texture = self._match = self._reduce = []  # the kernels hold the buffers
+        self.registration = None
         for buffer in self._buffers:
             buffer.release()
         self._buffers.clear()

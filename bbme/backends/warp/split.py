@@ -58,6 +58,9 @@ class SplitStream(PrunedStream):
     def _kernel_modules(self):
         # The band copies replace the shared preprocessing and search kernels; the reduction stays.
         shared = {self._common.preprocess.module, self._common.texture.module, self._match_kernel.module}
+        if self.registration is not None:
+            # The registered frame's block sums run on the calling thread, with the shared kernels.
+            shared.discard(self._common.preprocess.module)
         return [entry for entry in super()._kernel_modules() if entry[0] not in shared]
 
     def _load(self) -> None:

@@ -1,9 +1,10 @@
 """The stream every Warp variant shares: buffers, upload, preprocess, reduce, download.
 
-A variant subclasses :class:`WarpStream` and implements :meth:`match`. The
-launches of each step live in ``_preprocess_kernels``, ``_match_kernels`` and
-``_reduce_kernels``, which only enqueue work, so that the ``graph`` variant
-can capture them. Everything a stream needs is allocated and compiled when it
+A variant subclasses :class:`WarpStream` and implements ``_match_kernels``. The
+launches of each step live in ``_preprocess_kernels``, ``_search_kernels``
+(the registration of step 3b where the geometry asks for it, then
+``_match_kernels``) and ``_reduce_kernels``, which only enqueue work, so that
+the ``graph`` variant can capture them. Everything a stream needs is allocated and compiled when it
 is opened; processing a frame allocates nothing on the device or the host.
 
 Every Warp call of a step runs holding the device's lock
@@ -20,6 +21,7 @@ from ...params import check_int
 from ...result import StepOutputs
 from ..base import Stream
 from .device_lock import device_lock
+from .registration import Registration
 from .transfer import CudaTransfers
 
 # Planes of the maps array, as the kernels write them; a confidence stream has the last two too.
@@ -98,6 +100,8 @@ class WarpStream(Stream):
 
         self._rows_kernel = warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(g.bins))
         self._columns_kernel = warp_reduce.reduce_columns_kernel()
+        #: Step 3b: the previous frame moved vertically before the search; None without it.
+        self.registration = Registration(self) if g.vertical_range else None
         self._allocate()
         self._load()
 
@@ -114,6 +118,8 @@ class WarpStream(Stream):
         ]
         if self.confidence:
             modules.append((self._common.texture.module, None))
+        if self.registration is not None:
+            modules += self.registration.modules()
         return modules
 
     def _load(self) -> None:
@@ -157,7 +163,8 @@ class WarpStream(Stream):
 
     @property
     def _previous(self):
-        return self._proc[1 - self._cur]
+        """The previous frame as the search reads it: its buffer, or its registered copy (step 3b)."""
+        return self._proc[1 - self._cur] if self.registration is None else self.registration.registered
 
     def _check_open(self) -> None:
         if self.closed:
@@ -237,6 +244,16 @@ class WarpStream(Stream):
             self._launch_strided(self._common.texture, g.grid_height, g.grid_width,
                                  [self._proc[slot], self._maps, g.block_size])
 
+    def _search_kernels(self) -> None:
+        """Enqueue step 3b where the geometry asks for it, then the block search."""
+        if self.registration is not None:
+            self._register_kernels()
+        self._match_kernels()
+
+    def _register_kernels(self) -> None:
+        """Enqueue the registration of the previous frame (and what a variant derives from it)."""
+        self.registration.launch(self._cur)
+
     def _match_kernels(self) -> None:
         """Enqueue the block search of the current frame in the previous one (each variant's own)."""
         raise NotImplementedError
@@ -259,7 +276,7 @@ class WarpStream(Stream):
         try:
             with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
                 self._preprocess_kernels(slot)
-                self._match_kernels()
+                self._search_kernels()
                 self._reduce_kernels()
         finally:
             self._cur = saved
@@ -279,7 +296,7 @@ class WarpStream(Stream):
     def match(self) -> None:
         self._check_open()
         with self._lock:
-            self._match_kernels()
+            self._search_kernels()
 
     def reduce(self) -> None:
         self._check_open()
@@ -388,7 +405,7 @@ class WarpStream(Stream):
             self._release()
             self._device_arrays.clear()
             self._host_arrays.clear()
-            self._frames = self._proc = self._maps = self._summary = None
+            self._frames = self._proc = self._maps = self._summary = self.registration = None
             self._transfers = self._input_view = self._summary_view = self._maps_view = None
         self.closed = True
 
