@@ -2,7 +2,8 @@
 
 ``paper`` is Kim & Do's rule exactly (steps 1-9: the histogram peak is the
 background, faster blocks are obstacles, judged frame by frame). ``default``
-adds the stages that make it hold up on a moving robot (steps 10-15): match
+adds the stages that make it hold up on a moving robot (step 3b and steps
+10-15): the previous frame registered vertically before the search, match
 confidence, a robust ego-motion model, moving blocks in both directions,
 regions, tracking, and steering with hysteresis. ``docs/QUALITY.md`` measures
 both; every default below says why it is what it is.
@@ -170,8 +171,8 @@ PRESETS: dict[str, Preset] = {
         "paper", "Kim & Do's rule: the histogram peak is the background, faster blocks are obstacles, "
                  "each frame judged alone"),
     "default": Preset(
-        "default", "match confidence, a robust ego-motion fit, moving blocks either way, regions, tracking "
-                   "and steering with hysteresis",
+        "default", "vertical registration, match confidence, a robust ego-motion fit, moving blocks either "
+                   "way, regions, tracking and steering with hysteresis",
         confidence=True, baseline_s=0.1, vertical_range=3, background="fit", max_vertical=0.5,
         obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }

@@ -305,3 +305,31 @@ void texture_row(__global const uchar *restrict processed, __global int *restric
         maps[MAP_AT(b, PLANE_TEXTURE, by * GRID_W + bx)] = (int)block_texture(row + bx * BLOCK_SIZE);
 }
 #endif
+
+#if defined(VERTICAL_RANGE) && VERTICAL_RANGE > 0
+/* Step 3b (docs/ALGORITHM.md), for the programs of registering streams. */
+#define ROWS (GRID_H * BLOCK_SIZE)
+#define SHIFTS (2 * VERTICAL_RANGE + 1)
+#define HALF (ROWS / 2)
+
+/* The sum of processed row y of stream b (at most 255 * PROC_W), 16 pixels a step. */
+inline int row_sum(__global const uchar *restrict processed, int y, int b)
+{
+    __global const uchar *row = processed + b * FRAME_STRIDE + (size_t)y * PITCH + PAD;
+    /* Two 256-bit accumulators: wider vectors pass badly through PoCL's built-ins with AVX2. */
+    uint8 lanes_lo = (uint8)(0), lanes_hi = (uint8)(0);
+    int x = 0;
+    for (; x + 16 <= PROC_W; x += 16) {
+        const uchar16 pixels = vload16(0, row + x);
+        lanes_lo += convert_uint8(pixels.lo);
+        lanes_hi += convert_uint8(pixels.hi);
+    }
+    const uint8 half_lanes = lanes_lo + lanes_hi;
+    uint4 quarter = half_lanes.lo + half_lanes.hi;
+    uint2 pair = quarter.lo + quarter.hi;
+    int sum = (int)(pair.x + pair.y);
+    for (; x < PROC_W; ++x)
+        sum += row[x];
+    return sum;
+}
+#endif

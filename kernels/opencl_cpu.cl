@@ -18,6 +18,10 @@
  *           empty (the last of the 2R + 1 = 16 k + 1 candidates of R = 8 k)
  * NDRange of match_cpu: (ceil(GRID_W / BLOCKS_PER_ITEM) rounded up, GRID_H, batch).
  *
+ * A registering stream (VERTICAL_RANGE > 0, docs/ALGORITHM.md step 3b) reads row y of the
+ * previous frame at clamp(y + dy, 0, ROWS - 1), dy from opencl_register.cl's vertical_shift:
+ * the rows of its registered copy, without the copy.
+ *
  * A confidence stream (CONFIDENCE) keeps packed keys (SAD, rank) instead (see
  * opencl_common.cl): per lane the two smallest of the lane's candidates, in uint8 (ulong8 for
  * WIDE_KEYS) vectors, and for the candidates searched by rows a scalar top four. Lane l holds
@@ -139,11 +143,22 @@ uint least_far_sad(search_keys8 first, search_keys8 second, int winner_motion)
 }
 #endif
 
-/* Search blocks bx_first .. bx_end - 1 of block row by of stream b. */
+#if defined(VERTICAL_RANGE) && VERTICAL_RANGE > 0
+/* Row r of the block row's window in the previous frame, dy rows down, the edge rows repeated. */
+#define PREV_ROW(r) (window + (ptrdiff_t)(clamp(y0 + (r) + dy, 0, ROWS - 1) - y0) * PITCH)
+#else
+#define PREV_ROW(r) (window + (r) * PITCH)
+#endif
+
+/* Search blocks bx_first .. bx_end - 1 of block row by of stream b, in the previous frame moved by
+ * dy rows (0 unless the stream registers). */
 void search_blocks(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                   __global int *restrict maps, int bx_first, int bx_end, int by, int b)
+                   __global int *restrict maps, int bx_first, int bx_end, int by, int b, int dy)
 {
     const size_t row0 = b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
+#if defined(VERTICAL_RANGE) && VERTICAL_RANGE > 0
+    const int y0 = by * BLOCK_SIZE;
+#endif
 
     for (int bx = bx_first; bx < bx_end; ++bx) {
         const int x0 = bx * BLOCK_SIZE;
@@ -176,7 +191,7 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
             }
             for (int r = 0; r < BLOCK_SIZE; ++r) {
                 __global const uchar *pixels = block + r * PITCH;
-                __global const uchar *row = window + r * PITCH + c * CHUNK * 16;
+                __global const uchar *row = PREV_ROW(r) + c * CHUNK * 16;
 #pragma unroll
                 for (int i = 0; i < BLOCK_SIZE; ++i) {
                     const uchar16 pixel = (uchar16)(pixels[i]);
@@ -224,7 +239,7 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
             block_row_sums sums = (block_row_sums)(0);
 #pragma unroll
             for (int r = 0; r < BLOCK_SIZE; ++r) {
-                const block_row a = LOAD_ROW(block + r * PITCH), c = LOAD_ROW(window + r * PITCH + j);
+                const block_row a = LOAD_ROW(block + r * PITCH), c = LOAD_ROW(PREV_ROW(r) + j);
                 sums += CONVERT_ROW_SUMS((a > c ? a : c) - (a > c ? c : a));
             }
             const uint candidate_sad = row_total(sums), candidate_rank = (uint)motion_rank(SEARCH_EXTENT - j);
@@ -255,12 +270,20 @@ void search_blocks(__global const uchar *restrict prev, __global const uchar *re
     }
 }
 
+#if defined(VERTICAL_RANGE) && VERTICAL_RANGE > 0
+#define SHIFT_ARGUMENT , __global const int *restrict shifts
+#define SHIFT_OF(b) shifts[b]
+#else
+#define SHIFT_ARGUMENT
+#define SHIFT_OF(b) 0
+#endif
+
 __kernel void match_cpu(__global const uchar *restrict prev, __global const uchar *restrict cur,
-                        __global int *restrict maps)
+                        __global int *restrict maps SHIFT_ARGUMENT)
 {
-    const int bx_first = get_global_id(0) * BLOCKS_PER_ITEM;
-    search_blocks(prev, cur, maps, bx_first, min(bx_first + BLOCKS_PER_ITEM, GRID_W), get_global_id(1),
-                  get_global_id(2));
+    const int bx_first = get_global_id(0) * BLOCKS_PER_ITEM, b = get_global_id(2);
+    search_blocks(prev, cur, maps, bx_first, min(bx_first + BLOCKS_PER_ITEM, GRID_W), get_global_id(1), b,
+                  SHIFT_OF(b));
 }
 
 /* Steps 1-4 in one launch (CPU devices): each work-item greys and downscales the BLOCK_SIZE
@@ -280,5 +303,27 @@ __kernel void frame_cpu(__global const uchar *restrict frames, __global const uc
 #ifdef CONFIDENCE
     texture_row(cur, maps, by, b);
 #endif
-    search_blocks(prev, cur, maps, 0, GRID_W, by, b);
+    search_blocks(prev, cur, maps, 0, GRID_W, by, b, 0);
 }
+
+#if defined(VERTICAL_RANGE) && VERTICAL_RANGE > 0
+/* Steps 1-2 and 4c with the row sums of step 3b in one launch (CPU devices): each work-item
+ * greys and downscales the BLOCK_SIZE rows of its block row, takes their texture (confidence
+ * streams) and their sums. A registering stream cannot search in the same launch: the shift
+ * needs every row's sum first. NDRange: (GRID_H, batch). */
+__kernel void frame_rows_cpu(__global const uchar *restrict frames, __global uchar *restrict cur,
+                             __global int *restrict maps, __global int *restrict sums)
+{
+    const int by = get_global_id(0), b = get_global_id(1);
+    if (by >= GRID_H)
+        return;
+    for (int r = 0; r < BLOCK_SIZE; ++r) {
+        const int y = by * BLOCK_SIZE + r;
+        preprocess_row(frames, cur, y, b);
+        sums[b * ROWS + y] = row_sum(cur, y, b);
+    }
+#ifdef CONFIDENCE
+    texture_row(cur, maps, by, b);
+#endif
+}
+#endif

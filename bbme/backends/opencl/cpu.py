@@ -29,12 +29,16 @@ class CpuStream(OpenCLStream):
     (``frame_cpu``: each work-item preprocesses the rows of its block row,
     then searches them), which saves a wake-up of the device's threads per
     frame; the steps called one by one launch the separate kernels. A
-    registering stream (step 3b) runs them one by one too: the shift needs
-    the whole current frame before any block is searched.
+    registering stream (step 3b) reads the previous frame's rows at the
+    shift itself (no moved copy) and, since the shift needs the whole current
+    frame first, runs a frame in four launches on CPU devices: the rows'
+    preprocessing, texture and sums (``frame_rows_cpu``), the shift, the
+    search, the reduction.
     """
 
     MATCH_SOURCE = "opencl_cpu.cl"
     MATCH_KERNEL = "match_cpu"
+    READS_SHIFTED_ROWS = True
     BLOCKS_PER_ITEM = 1
     LOCAL_WIDTH = 8
 
@@ -68,9 +72,15 @@ class CpuStream(OpenCLStream):
     def match_defines(self):
         chunk, chunks, rows = self._layout()
         defines = {"CHUNK": chunk, "CHUNKS": chunks, "ROW_CANDIDATES": rows, "BLOCKS_PER_ITEM": self.BLOCKS_PER_ITEM}
+        if self.registration is not None:
+            defines["VERTICAL_RANGE"] = self.geometry.vertical_range
         if not self.is_gpu:
             defines["UNALIGNED_VECTOR_LOADS"] = 1
         return defines
+
+    def match_arguments(self, previous, current):
+        arguments = super().match_arguments(previous, current)
+        return arguments if self.registration is None else (*arguments, self.registration.shifts)
 
     def match_global_size(self):
         g = self.geometry
@@ -82,25 +92,31 @@ class CpuStream(OpenCLStream):
     def _build_match(self):
         super()._build_match()
         self._whole_frame = []
-        if self.is_gpu or self.registration is not None:
-            # One work-item per block row leaves a GPU idle; a registering stream needs the whole
-            # current frame before it searches. The steps run separately there.
-            return
+        if self.is_gpu:
+            return  # one work-item per block row leaves a GPU idle: the steps run separately there
         program = build_program(self.context, self.MATCH_SOURCE, dict(self.geometry_defines(), **self.match_defines()))
         for current in (0, 1):
-            kernel = cl.Kernel(program, "frame_cpu")
-            kernel.set_args(self.frames_buffer, self.searched(1 - current), self.processed[current], self.maps)
+            if self.registration is None:
+                kernel = cl.Kernel(program, "frame_cpu")
+                kernel.set_args(self.frames_buffer, self.processed[1 - current], self.processed[current], self.maps)
+            else:
+                kernel = cl.Kernel(program, "frame_rows_cpu")
+                kernel.set_args(self.frames_buffer, self.processed[current], self.maps,
+                                self.registration.row_sums[current])
             self._whole_frame.append(Launch(kernel, (self.geometry.grid_height, self.batch), (1, 1)))
 
     def launches(self):
         return super().launches() + self._whole_frame
 
     def run(self, frames, *, maps=True):
-        """As :meth:`Stream.run`, with steps 1-4 of a primed frame in one launch on CPU devices."""
+        """As :meth:`Stream.run`, with steps 1-4 of a primed frame in one launch on CPU devices
+        (a registering stream's in three: rows, shift, search)."""
         if not self._whole_frame or not self.primed:
             return super().run(frames, maps=maps)
         self.upload(frames)
         self._whole_frame[self._slot].enqueue(self.queue)
+        if self.registration is not None:
+            self.match()
         self.reduce()
         outputs = self.download(maps)
         self.advance()

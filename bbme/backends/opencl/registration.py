@@ -1,8 +1,10 @@
 """Step 3b on an OpenCL device: the previous frame moved vertically onto the current one before the search.
 
 One :class:`Registration` serves a stream whose geometry has a
-``vertical_range``; every match variant reads :attr:`Registration.registered`
-as its previous frame (``opencl_register.cl`` holds the kernels).
+``vertical_range``; a match variant reads :attr:`Registration.registered` as
+its previous frame, or, where its kernels read the previous rows at the shift
+themselves (``READS_SHIFTED_ROWS``, the ``cpu`` variant), the shift alone
+(``opencl_register.cl`` holds the kernels).
 """
 
 from __future__ import annotations
@@ -23,16 +25,18 @@ class Registration:
 
     * ``row_sums[0..1]``: (batch, rows) int32 per processed-frame buffer, written right after
       that buffer's preprocessing, so the previous frame's are there when the current one's are;
-    * ``costs``: (batch, 2, shifts) int64, each half's cost of each shift;
-    * ``registered``: (batch, PROC_H, PITCH) uint8, the previous frame as the search reads it.
+    * ``shifts``: (batch,) int32, the rows each stream's previous frame moves by;
+    * ``registered``: (batch, PROC_H, PITCH) uint8, the previous frame as the search reads it
+      (``None`` for a stream that ``READS_SHIFTED_ROWS``).
     """
 
     def __init__(self, stream):
         g = stream.geometry
         batch, rows = stream.batch, g.searched_rows
         self.row_sums = [stream.allocate(4 * batch * rows) for _ in range(2)]
-        self.costs = stream.allocate(8 * batch * 2 * g.shifts)
-        self.registered = stream.allocate(batch * g.proc_height * stream.pitch)
+        self.shifts = stream.allocate(4 * batch)
+        moved_copy = not stream.READS_SHIFTED_ROWS
+        self.registered = stream.allocate(batch * g.proc_height * stream.pitch) if moved_copy else None
         program = build_program(stream.context, SOURCE,
                                 dict(stream.geometry_defines(), VERTICAL_RANGE=g.vertical_range))
 
@@ -45,8 +49,9 @@ class Registration:
         self._sums = [launch("row_sums", (stream.processed[slot], self.row_sums[slot]), rows_global)
                       for slot in (0, 1)]
         self._register = [
-            [launch("shift_costs", (self.row_sums[1 - slot], self.row_sums[slot], self.costs), (g.shifts, 2, batch)),
-             launch("register_rows", (stream.processed[1 - slot], self.costs, self.registered), rows_global)]
+            [launch("vertical_shift", (self.row_sums[1 - slot], self.row_sums[slot], self.shifts), (batch,))]
+            + ([launch("register_rows", (stream.processed[1 - slot], self.shifts, self.registered), rows_global)]
+               if moved_copy else [])
             for slot in (0, 1)]
 
     def launches(self) -> list[Launch]:

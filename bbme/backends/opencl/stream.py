@@ -147,6 +147,9 @@ class OpenCLStream(Stream):
     #: 64-bit search keys for confidence streams: None where 32 bits cannot hold every key
     #: (:func:`key_format`); True forces them (to test that path on small geometries).
     WIDE_KEYS: ClassVar[bool | None] = None
+    #: True where the match kernel reads the previous frame's rows at the registration's shift
+    #: itself (from the registration's costs) instead of searching its moved copy.
+    READS_SHIFTED_ROWS: ClassVar[bool] = False
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
         batch = check_int("batch", batch, minimum=1)
@@ -217,7 +220,8 @@ class OpenCLStream(Stream):
 
     def searched(self, previous: int) -> cl.Buffer:
         """The previous frame as the search reads it: slot ``previous``, or its registered copy (step 3b)."""
-        return self.processed[previous] if self.registration is None else self.registration.registered
+        moved = self.registration is not None and self.registration.registered is not None
+        return self.registration.registered if moved else self.processed[previous]
 
     # -- construction -------------------------------------------------------------------
     def allocate(self, nbytes: int) -> cl.Buffer:
