@@ -15,7 +15,8 @@ from .result import Obstacle
 
 __all__ = [
     "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
-    "searched_rows", "row_sums", "shift_costs", "vertical_shift", "register_rows", "registered_previous",
+    "searched_rows", "row_sums", "shift_costs", "vertical_shift", "register_rows",
+    "registered_previous",
     "block_match", "runner_up", "texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
     "find_obstacles", "reduce",
 ]

@@ -38,17 +38,19 @@ __kernel void vertical_shift(__global const int *restrict previous, __global con
 {
     const int b = get_global_id(0);
     __global const int *p = previous + b * ROWS, *c = current + b * ROWS;
-    long top_cost = shift_cost(p, c, 0, VERTICAL_RANGE, HALF), bottom_cost = shift_cost(p, c, 0, HALF, ROWS - VERTICAL_RANGE);
+    long top_cost = shift_cost(p, c, 0, VERTICAL_RANGE, HALF);
+    long bottom_cost = shift_cost(p, c, 0, HALF, ROWS - VERTICAL_RANGE);
     int top = 0, bottom = 0;
     for (int m = 1; m <= VERTICAL_RANGE; ++m) {
         for (int dy = -m; dy <= m; dy += 2 * m) {
-            const long t = shift_cost(p, c, dy, VERTICAL_RANGE, HALF), u = shift_cost(p, c, dy, HALF, ROWS - VERTICAL_RANGE);
-            if (t < top_cost) {
-                top_cost = t;
+            const long top_dy = shift_cost(p, c, dy, VERTICAL_RANGE, HALF);
+            const long bottom_dy = shift_cost(p, c, dy, HALF, ROWS - VERTICAL_RANGE);
+            if (top_dy < top_cost) {
+                top_cost = top_dy;
                 top = dy;
             }
-            if (u < bottom_cost) {
-                bottom_cost = u;
+            if (bottom_dy < bottom_cost) {
+                bottom_cost = bottom_dy;
                 bottom = dy;
             }
         }

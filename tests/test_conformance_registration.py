@@ -126,3 +126,29 @@ def test_registered_search_gpu_shaped_opencl(monkeypatch, name, variant):
     monkeypatch.setattr(get_backend(name), "kind", "gpu")
     for case in ("paper-640x480", "range-1"):
         check((name, variant), case, confidence=True)
+
+
+@pytest.mark.parametrize("name", opencl_devices())
+def test_opencl_registration_launches(name):
+    geometry = Params().geometry((480, 640, 3), vertical_range=3)
+    backend = get_backend(name)
+    cpu = backend.open_stream(geometry, variant="cpu", confidence=True)
+    tiled = backend.open_stream(geometry, variant="tiled", confidence=True)
+    plain = backend.open_stream(Params().geometry((480, 640, 3)), variant="tiled", confidence=True)
+    try:
+        names = {variant: {launch.kernel.function_name for launch in stream.launches()}
+                 for variant, stream in (("cpu", cpu), ("tiled", tiled), ("plain", plain))}
+        # The cpu variant reads the previous rows at the shift: no moved copy, and on a CPU device the
+        # rows' preprocessing, texture and sums in one launch.
+        assert cpu.registration.registered is None and "register_rows" not in names["cpu"]
+        assert {"vertical_shift", "frame_rows_cpu"} <= names["cpu"]
+        assert tiled.registration.registered is not None
+        assert {"row_sums", "vertical_shift", "register_rows"} <= names["tiled"]
+        assert plain.registration is None and not names["plain"] & {"row_sums", "vertical_shift", "register_rows"}
+        # The moved copy and the sums are device memory the stream counts.
+        g = geometry
+        extra = tiled.memory()["device"] - plain.memory()["device"]
+        assert extra == 2 * 4 * g.searched_rows + 4 + g.proc_height * tiled.pitch
+    finally:
+        for stream in (cpu, tiled, plain):
+            stream.close()

@@ -153,3 +153,45 @@ def test_process_pair_detects_a_fast_block():
     assert out["threshold"] == 1
     assert out["motion"][2:6, 4:6].tolist() == [[6, 6]] * 4
     assert out["mask"][2:6, 4:6].all()
+
+
+# -- step 3b: the vertical registration ---------------------------------------------------------
+
+def test_row_sums_and_shift_costs_golden():
+    frame = np.arange(6, dtype=np.uint8)[:, None].repeat(4, axis=1) * 10  # rows 0, 10, ..., 50
+    sums = reference.row_sums(frame, 6)
+    assert sums.dtype == np.int64 and sums.tolist() == [0, 40, 80, 120, 160, 200]
+    moved = np.roll(sums, 1)  # the current frame: every row one down
+    costs = reference.shift_costs(sums, moved, 1)
+    # Top half rows 1..2, bottom half rows 3..4; shifts in the order 0, -1, +1.
+    assert costs.shape == (2, 3) and costs.dtype == np.int64
+    assert costs.tolist() == [[80, 0, 160], [80, 0, 160]]
+    assert reference.vertical_shift(costs) == -1
+
+
+def test_vertical_shift_needs_both_halves_and_breaks_ties_by_rank():
+    assert reference.vertical_shift(np.array([[5, 1, 9], [5, 9, 1]])) == 0  # the halves disagree
+    assert reference.vertical_shift(np.array([[5, 9, 1], [7, 9, 1]])) == 1
+    assert reference.vertical_shift(np.array([[4, 4, 4], [4, 4, 4]])) == 0  # all equal: the smallest rank
+    assert reference.vertical_shift(np.array([[9, 2, 2, 2, 2], [9, 2, 2, 2, 2]])) == -1
+    assert reference.vertical_shift(np.zeros((2, 7), np.int64)) == 0
+
+
+def test_register_rows_repeats_the_edge_and_keeps_the_rest():
+    prev = np.arange(10, dtype=np.uint8)[:, None].repeat(3, axis=1)
+    down = reference.register_rows(prev, 2, 8)  # rows 8 and 9 are not searched
+    assert down[:, 0].tolist() == [2, 3, 4, 5, 6, 7, 7, 7, 8, 9]
+    up = reference.register_rows(prev, -3, 8)
+    assert up[:, 0].tolist() == [0, 0, 0, 0, 1, 2, 3, 4, 8, 9]
+    assert prev[:, 0].tolist() == list(range(10))  # a new array; the input is untouched
+
+
+def test_registered_previous_undoes_a_nod():
+    rng = np.random.default_rng(5)
+    scene = rng.integers(0, 256, (60, 40), dtype=np.uint8)
+    prev, cur = scene[10:50], scene[8:48]  # the camera tilted up: the content moved 2 rows down
+    registered = reference.registered_previous(prev, cur, 8, 3)
+    assert np.array_equal(registered[2:40], cur[2:40])
+    assert reference.registered_previous(prev, cur, 8, 0) is prev
+    motion, cost = reference.block_match(registered, cur, 8, 4)
+    assert (motion[1:] == 0).all() and (cost[1:] == 0).all()

@@ -318,6 +318,19 @@ def test_presets_validate_and_resolve():
         with pytest.raises(ValueError, match="max_vertical must be None or a finite number >= 0"):
             replace(PRESETS["default"], max_vertical=bad)
     assert replace(PRESETS["default"], max_vertical=None).max_vertical is None
+    for bad, error, message in ((-1, ValueError, "vertical_range must be >= 0, got -1"),
+                                (65, ValueError, "vertical_range must be <= 64, got 65"),
+                                (1.0, TypeError, "vertical_range must be an integer, got float 1.0"),
+                                (True, TypeError, "vertical_range must be an integer, got bool True")):
+        with pytest.raises(error, match=message):
+            replace(PRESETS["default"], vertical_range=bad)
+        with pytest.raises(error, match=message):
+            Params().geometry((48, 64), vertical_range=bad)
+    assert PRESETS["paper"].vertical_range == 0 and PRESETS["default"].vertical_range == 3
+    assert Params().geometry((480, 640, 3)).vertical_range == 0
+    geometry = Params().geometry((480, 640, 3), vertical_range=3)
+    assert (geometry.vertical_range, geometry.shifts, geometry.searched_rows) == (3, 7, 240)
+    assert bbme.Detector(backend="numpy", preset="default:vertical_range=0").preset.vertical_range == 0
     assert PRESETS["default"].frame_gap(30) == 3 and PRESETS["default"].frame_gap(25) == 3
     assert PRESETS["default"].frame_gap(10) == 1 and PRESETS["default"].frame_gap(None) == 1
     assert PRESETS["paper"].frame_gap(30) == 1

@@ -16,8 +16,8 @@ class PrunedStream(OpenCLStream):
     come from per-block-row prefix sums of each frame, computed once per frame
     right after preprocessing and swapped with the frames by :meth:`advance`;
     a registering stream (step 3b) computes those of the registered previous
-    frame again before each search. The block's motion in the previous frame is tried first, so that the bound
-    is tight from the start on steady motion.
+    frame again before each search. The block's motion in the previous frame
+    is tried first, so that the bound is tight from the start on steady motion.
     """
 
     def search_work(self) -> str:

@@ -23,7 +23,8 @@ programs with ``CONFIDENCE`` and the key format of :func:`key_format`
 defined; the other streams' programs hold none of its code. A stream whose
 geometry has a ``vertical_range`` (step 3b) holds a
 :class:`~bbme.backends.opencl.registration.Registration`, whose moved copy of
-the previous frame is what every variant searches (:meth:`OpenCLStream.searched`).
+the previous frame is what the variants search (:meth:`OpenCLStream.searched`; the
+``cpu`` variant reads the previous rows at the shift itself).
 """
 
 from __future__ import annotations
@@ -148,7 +149,7 @@ class OpenCLStream(Stream):
     #: (:func:`key_format`); True forces them (to test that path on small geometries).
     WIDE_KEYS: ClassVar[bool | None] = None
     #: True where the match kernel reads the previous frame's rows at the registration's shift
-    #: itself (from the registration's costs) instead of searching its moved copy.
+    #: itself instead of searching its moved copy.
     READS_SHIFTED_ROWS: ClassVar[bool] = False
 
     def __init__(self, backend, geometry, batch=1, *, confidence=False):
