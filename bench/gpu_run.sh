@@ -21,6 +21,7 @@ record_machine warp pyopencl
 status=0
 if [ "$what" = tests ] || [ "$what" = all ]; then
   python3 -m pytest -q -p no:cacheprovider tests/test_conformance.py tests/test_conformance_confidence.py \
+    tests/test_conformance_registration.py \
     tests/test_warp_backend.py 2>&1 | tee "$OUT/conformance.txt"
   status=${PIPESTATUS[0]}
 fi
