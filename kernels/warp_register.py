@@ -1,10 +1,10 @@
 """Warp kernels of step 3b, the vertical registration of the previous frame (docs/ALGORITHM.md).
 
-Shared by every Warp variant: the current frame's row sums right after its
-preprocessing; before the search, the cost of every shift for each half of
-the searched rows, then the previous frame copied row by row at the chosen
-shift into the buffer the search reads. Sums and costs are exact integers
-and the shift is chosen in the reference's order, so it is
+Shared by every Warp variant, before the search: both frames' row sums, the
+shift chosen from them, then the previous frame copied row by row at that
+shift into the buffer the search reads (the kernels of
+``opencl_register.cl``, in Warp). Sums and costs are exact integers and the
+shift is chosen in the reference's order, so it is
 :func:`bbme.reference.vertical_shift`'s.
 """
 
@@ -41,49 +41,56 @@ def row_sums(
     sums[b, y] = total
 
 
-@wp.kernel
-def shift_costs(
-    previous: wp.array2d(dtype=wp.int32),
-    current: wp.array2d(dtype=wp.int32),
-    costs: wp.array3d(dtype=wp.int64),
-    vertical_range: int,
-):
-    """``costs[b, part, k]``: how badly the row sums of the top (part 0: rows D .. n // 2 - 1) or the
-    bottom half (part 1: rows n // 2 .. n - D - 1) disagree at the shift of rank ``k``.
-
-    Launched over (batch, 2, 2 * D + 1); ``n`` is the searched rows, ``D`` ``vertical_range``.
-    """
-    b, part, k = wp.tid()
-    n = current.shape[1]
-    half = n // 2
-    lo = wp.where(part == 0, vertical_range, half)
-    hi = wp.where(part == 0, half, n - vertical_range)
-    dy = shift_of_rank(k)
+@wp.func
+def shift_cost(previous: wp.array2d(dtype=wp.int32), current: wp.array2d(dtype=wp.int32), b: int, dy: int,
+               lo: int, hi: int) -> wp.int64:
+    """The cost of shift ``dy`` over rows ``lo .. hi - 1``: ``sum |current[b, y] - previous[b, y + dy]|``."""
     cost = wp.int64(0)
     for y in range(lo, hi):
         cost += wp.int64(wp.abs(current[b, y] - previous[b, y + dy]))
-    costs[b, part, k] = cost
+    return cost
 
 
-@wp.func
-def chosen_shift(costs: wp.array3d(dtype=wp.int64), b: int) -> int:
-    """Each half's cheapest shift, the first (lowest rank) of equal costs; where they agree that one, else 0."""
-    shifts = costs.shape[2]
+@wp.kernel
+def vertical_shift(
+    previous: wp.array2d(dtype=wp.int32),
+    current: wp.array2d(dtype=wp.int32),
+    shifts: wp.array(dtype=wp.int32),
+    vertical_range: int,
+):
+    """``shifts[b]``: the rows stream ``b``'s previous frame moves by.
+
+    Each half of the ``n`` searched rows (top: ``D .. n // 2 - 1``, bottom:
+    ``n // 2 .. n - D - 1``, ``D`` = ``vertical_range``) takes its cheapest
+    shift, visited in the order 0, -1, +1, -2, +2, ... so that the first of
+    equal costs wins; the shift where the halves agree, else 0. A few
+    thousand additions: launched over (batch,), one thread per stream.
+    """
+    b = wp.tid()
+    n = current.shape[1]
+    half = n // 2
     top = int(0)
     bottom = int(0)
-    for k in range(1, shifts):
-        if costs[b, 0, k] < costs[b, 0, top]:
-            top = k
-        if costs[b, 1, k] < costs[b, 1, bottom]:
-            bottom = k
-    return wp.where(top == bottom, shift_of_rank(top), 0)
+    top_cost = shift_cost(previous, current, b, 0, vertical_range, half)
+    bottom_cost = shift_cost(previous, current, b, 0, half, n - vertical_range)
+    for k in range(1, 2 * vertical_range + 1):
+        dy = shift_of_rank(k)
+        cost = shift_cost(previous, current, b, dy, vertical_range, half)
+        if cost < top_cost:
+            top_cost = cost
+            top = dy
+        cost = shift_cost(previous, current, b, dy, half, n - vertical_range)
+        if cost < bottom_cost:
+            bottom_cost = cost
+            bottom = dy
+    shifts[b] = wp.where(top == bottom, top, 0)
 
 
 @wp.kernel
 def register_rows(
     row0: int,
     previous: wp.array3d(dtype=wp.uint8),
-    costs: wp.array3d(dtype=wp.int64),
+    shifts: wp.array(dtype=wp.int32),
     registered: wp.array3d(dtype=wp.uint8),
     rows: int,
     lanes: int,
@@ -91,11 +98,11 @@ def register_rows(
     """``registered[b, y] = previous[b, clamp(y + dy, 0, rows - 1)]`` for the searched rows.
 
     Launched over (batch, rows, lanes), pixels strided by ``lanes`` (one thread per pixel on a
-    GPU, per row on the CPU); each thread reads the stream's few costs to find ``dy``.
+    GPU, per row on the CPU); ``dy`` is ``shifts[b]``.
     """
     b, row, lane = wp.tid()
     y = row + row0
-    source = wp.clamp(y + chosen_shift(costs, b), 0, rows - 1)
+    source = wp.clamp(y + shifts[b], 0, rows - 1)
     width = previous.shape[2]
     x = lane
     while x < width:

@@ -55,7 +55,7 @@ class Registration:
             for slot in (0, 1)]
 
     def launches(self) -> list[Launch]:
-        return self._sums + [launch for pair in self._register for launch in pair]
+        return self._sums + [launch for slot_launches in self._register for launch in slot_launches]
 
     def after_preprocess(self, queue: cl.CommandQueue, slot: int) -> None:
         """The row sums of the frame just preprocessed into buffer ``slot``."""

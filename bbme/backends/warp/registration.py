@@ -15,9 +15,9 @@ class Registration:
 
     Device buffers, in the stream's tables (so its memory count holds them)::
 
-        row_sums0, row_sums1  (batch, rows) int32        previous and current frame's row sums
-        shift_costs           (batch, 2, shifts) int64   each half's cost of each shift
-        registered            (batch, PH, PW) uint8      the previous frame as the search reads it
+        row_sums0, row_sums1  (batch, rows) int32     previous and current frame's row sums
+        shifts                (batch,) int32          the rows each stream's previous frame moves by
+        registered            (batch, PH, PW) uint8   the previous frame as the search reads it
 
     Both frames' row sums are taken at each search, so that the launches of a
     search depend only on which buffer holds the current frame (what the
@@ -32,7 +32,7 @@ class Registration:
         self._stream = stream
         self.sums = [stream._device_array(f"row_sums{i}", (stream.batch, g.searched_rows), wp.int32)
                      for i in range(2)]
-        self.costs = stream._device_array("shift_costs", (stream.batch, 2, g.shifts), wp.int64)
+        self.shifts = stream._device_array("shifts", (stream.batch,), wp.int32)
         self.registered = stream._device_array("registered", (stream.batch, g.proc_height, g.proc_width), wp.uint8)
 
     def modules(self) -> list[tuple[object, int | None]]:
@@ -47,6 +47,6 @@ class Registration:
         previous = s._proc[1 - cur]
         for frame, sums in ((previous, self.sums[0]), (s._proc[cur], self.sums[1])):
             s._launch_rows(k.row_sums, rows, 1, [frame, sums, 1])
-        s._wp.launch(k.shift_costs, dim=(s.batch, 2, g.shifts),
-                     inputs=[self.sums[0], self.sums[1], self.costs, g.vertical_range], device=s.device)
-        s._launch_strided(k.register_rows, rows, g.proc_width, [previous, self.costs, self.registered, rows])
+        s._wp.launch(k.vertical_shift, dim=(s.batch,), inputs=[self.sums[0], self.sums[1], self.shifts,
+                                                               g.vertical_range], device=s.device)
+        s._launch_strided(k.register_rows, rows, g.proc_width, [previous, self.shifts, self.registered, rows])
