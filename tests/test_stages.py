@@ -17,6 +17,7 @@ from bbme.stages.egomotion import fit_background
 from bbme.stages.hysteresis import SteeringFilter
 from bbme.stages.moving import moving_blocks
 from bbme.stages.regions import moving_regions
+from bbme.stages.growth import theil_sen
 from bbme.stages.tracking import Tracker, box_iou
 from bbme.synthetic import SyntheticClip
 
@@ -266,6 +267,38 @@ def test_a_box_cut_by_the_frame_edge_is_not_taken_as_approaching():
             assert uncut[0].motion == "approaching" and uncut[0].ttc_frames is not None, "what the edge rule prevents"
         assert cut[0].ttc_frames is None and cut[0].motion in ("", "crossing")
     assert cut[0].motion == "crossing" and abs(cut[0].expansion) < 0.002 and cut[0].velocity > 2
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 7, 10])
+def test_theil_sen_is_scipys(n):
+    from scipy.stats import theilslopes
+    rng = np.random.default_rng(n)
+    for _ in range(20):
+        x = np.sort(rng.choice(30, n, replace=False)).astype(np.float64)
+        y = 16.0 * np.round(rng.normal(8, 1, n)) + x * rng.normal(0, 4)  # block-sized widths, some growth
+        ours, theirs = theil_sen(x, y), theilslopes(y, x, alpha=0.90)  # two-sided 90 %: one-sided 95 % below
+        assert ours.slope == pytest.approx(theirs.slope, abs=1e-12)
+        assert ours.level == pytest.approx(theirs.intercept + theirs.slope * x[-1], abs=1e-9)
+        if ours.lower is not None:
+            assert ours.lower == pytest.approx(theirs.low_slope, abs=1e-12)
+    # Too few points for any rank to reach 95 %: no bound, where scipy clips to the smallest slope.
+    assert theil_sen(np.arange(3.0), np.array([1.0, 2.0, 3.0])).lower is None
+
+
+def test_a_forming_region_or_a_jumping_box_gives_no_time_to_contact():
+    # A walker at a steady distance: the region fills in while the track is confirmed (64 -> 128 px),
+    # then its box jumps by a block now and then, as blocks gain and lose confidence.
+    forming = make_tracker(max_misses=5)
+    widths = [64, 96, 128, 128, 144, 128, 128, 144, 128, 112, 128, 128, 144, 128]
+    for width in widths:
+        tracks = forming.update([box(300 - width / 2, width=width)])
+        assert tracks[0].ttc_frames is None
+    # The same walker coming nearer, its width growing by a block every other frame: a time to contact.
+    nearing = make_tracker(max_misses=5)
+    for t in range(14):
+        width = 128 + 16 * (t // 2)
+        tracks = nearing.update([box(300 - width / 2, width=width)])
+    assert tracks[0].motion == "approaching" and 10 < tracks[0].ttc_frames < 40
 
 
 def test_tracks_are_snapshots_and_one_to_one():

@@ -2,11 +2,14 @@
 
 Each frame's obstacle boxes are associated with the tracks of earlier frames
 by the overlap of each track's predicted box, one to one
-(:func:`scipy.optimize.linear_sum_assignment`). A track's centre column and
-width follow a constant-velocity Kalman filter each, so a track knows its
-velocity across the image and how fast it grows; growth gives the time to
-contact, ``width / (d width / dt)`` (an object approaching at constant speed
-doubles its width when half its distance is left). A box cut by the frame's
+(:func:`scipy.optimize.linear_sum_assignment`). A track's centre column
+follows a constant-velocity Kalman filter, so a track knows its velocity
+across the image. Its growth gives the time to contact, ``width / (d width
+/ dt)`` (an object approaching at constant speed doubles its width when half
+its distance is left), the growth taken as the Theil-Sen slope of its last
+whole boxes' widths since it was confirmed (:mod:`.growth`), which
+block-sized jumps do not move, and believed only where the slope's lower
+confidence bound shows growth. A box cut by the frame's
 left or right edge (a walker entering or leaving the view) grows and shrinks
 without coming nearer: its width is not measured until the box is whole,
 and then from afresh. A track is *confirmed*
@@ -23,11 +26,16 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ..result import Obstacle
+from .growth import theil_sen
 
 __all__ = ["Track", "Tracker", "box_iou"]
 
 #: Growth below this fraction of the width per frame is not measurable from block-sized boxes.
 MIN_EXPANSION = 0.002
+
+#: Whole-box widths a track keeps for its growth: a third of a second at 30 fps, long enough
+#: for the median slope to outvote a region filling in, short enough to follow a walker's approach.
+GROWTH_WINDOW = 10
 
 
 def box_iou(a: Obstacle, b: Obstacle) -> float:
@@ -71,10 +79,6 @@ class _ConstantVelocity:
         self.a, self.b, self.c = a - k0 * a, b - k0 * b, c - k1 * b
 
     @property
-    def value(self) -> float:
-        return self.x
-
-    @property
     def rate(self) -> float:
         return self.v
 
@@ -101,11 +105,12 @@ class Track:
     velocity : float
         Centre column's speed across the image, input pixels per frame (positive to the right).
     expansion : float
-        Relative growth of the width per frame (positive: growing, approaching); 0 until the
-        track's width has been measured in ``confirm_hits`` frames on a box the frame's edges do not cut.
+        Relative growth of the width per frame (positive: growing, approaching), the Theil-Sen
+        slope of the last :data:`GROWTH_WINDOW` widths, since the track was confirmed, of boxes
+        that the frame's edges do not cut; 0 until ``confirm_hits`` such widths have been measured.
     ttc_frames, ttc_s : float or None
-        Time to contact from the growth, in frames and (when the frame rate is known) seconds;
-        ``None`` unless the track grows measurably.
+        Time to contact from the growth, ``1 / expansion``, in frames and (when the frame rate is
+        known) seconds; ``None`` unless the growth's one-sided 95 % lower bound exceeds 0.2 % a frame.
     motion : str
         ``"approaching"``, ``"receding"``, ``"crossing"``, or ``""`` while too little is known.
     """
@@ -139,11 +144,11 @@ class _State:
     track_id: int
     box: Obstacle
     centre: _ConstantVelocity
-    width: _ConstantVelocity
     recent: deque = field(default_factory=deque)
+    # (age, width) of whole boxes since the last one the frame cut
+    widths: deque = field(default_factory=lambda: deque(maxlen=GROWTH_WINDOW))
     age: int = 0
     hits: int = 1
-    widths: int = 0  # width measurements on whole boxes since the width filter (re)started
     misses: int = 0
     confirmed: bool = False
 
@@ -204,6 +209,8 @@ class Tracker:
                 state.recent.popleft()
             if not state.confirmed and sum(state.recent) >= self.confirm_hits:
                 state.confirmed = True
+            if index in matched_states and state.confirmed:
+                self._measure_width(state, state.box)
             if state.misses <= (self.max_misses if state.confirmed else self.confirm_window - self.confirm_hits):
                 survivors.append(state)
         for d, detection in enumerate(detections):
@@ -214,21 +221,16 @@ class Tracker:
 
     # -- steps ---------------------------------------------------------------
     def _start(self, detection: Obstacle) -> _State:
-        # A box's edges are known to about a block: its centre to half a block, its width to a block.
-        # People accelerate slowly against that, and their width changes more slowly still.
+        # A box's edges are known to about a block, its centre to half a block; people accelerate slowly against that.
         half = self.cell / 2
         state = _State(self._next_id, detection,
-                       centre=_ConstantVelocity(detection.center_x, measurement_sd=half, acceleration_sd=half / 4),
-                       width=self._width_filter(detection))
-        state.widths = 0 if self._cut(detection) else 1
+                       centre=_ConstantVelocity(detection.center_x, measurement_sd=half, acceleration_sd=half / 4))
         state.recent.append(True)
         state.confirmed = self.confirm_hits <= 1
+        if state.confirmed:
+            self._measure_width(state, detection)
         self._next_id += 1
         return state
-
-    def _width_filter(self, detection: Obstacle) -> _ConstantVelocity:
-        half = self.cell / 2
-        return _ConstantVelocity(detection.width, measurement_sd=self.cell, acceleration_sd=half / 8)
 
     def _cut(self, detection: Obstacle) -> bool:
         return self.extent is not None and (detection.x0 <= 0 or detection.x1 >= self.extent)
@@ -241,7 +243,6 @@ class Tracker:
         """
         state.age += 1
         centre = state.centre.predict()
-        state.width.predict()
         shift = int(round(centre - state.box.center_x))
         return Obstacle(x0=state.box.x0 + shift, y0=state.box.y0, x1=state.box.x1 + shift, y1=state.box.y1,
                         blocks=state.box.blocks)
@@ -255,24 +256,28 @@ class Tracker:
 
     def _correct(self, state: _State, detection: Obstacle) -> None:
         state.centre.update(detection.center_x)
-        if self._cut(detection):
-            state.widths = 0
-        elif state.widths == 0:
-            state.width = self._width_filter(detection)  # the first whole box: its growth is measured from here
-            state.widths = 1
-        else:
-            state.width.update(detection.width)
-            state.widths += 1
         state.hits += 1
         state.misses = 0
         state.recent.append(True)
         state.box = detection
 
+    def _measure_width(self, state: _State, detection: Obstacle) -> None:
+        """Called from confirmation on: before it, a box grows as its region forms, whatever the object does."""
+        if self._cut(detection):
+            state.widths.clear()  # the next whole box measures growth afresh
+        else:
+            state.widths.append((state.age, detection.width))
+
     def _snapshot(self, state: _State) -> Track:
-        width = max(state.width.value, 1.0)
         velocity = state.centre.rate
-        expansion = state.width.rate / width if state.widths >= self.confirm_hits else 0.0
-        grows = expansion > MIN_EXPANSION
+        expansion, grows = 0.0, False
+        width = float(max(state.box.width, 1))
+        if len(state.widths) >= self.confirm_hits:
+            ages, widths = np.array(state.widths, dtype=np.float64).T
+            growth = theil_sen(ages, widths)
+            width = max(growth.level, 1.0)
+            expansion = growth.slope / width
+            grows = growth.lower is not None and growth.lower / width > MIN_EXPANSION
         ttc_frames = 1.0 / expansion if grows else None
         ttc_s = ttc_frames / self.fps if grows and self.fps else None
         lateral = abs(velocity) / width
