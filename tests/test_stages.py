@@ -281,8 +281,12 @@ def test_theil_sen_is_scipys(n):
         assert ours.level == pytest.approx(theirs.intercept + theirs.slope * x[-1], abs=1e-9)
         if ours.lower is not None:
             assert ours.lower == pytest.approx(theirs.low_slope, abs=1e-12)
-    # Too few points for any rank to reach 95 %: no bound, where scipy clips to the smallest slope.
-    assert theil_sen(np.arange(3.0), np.array([1.0, 2.0, 3.0])).lower is None
+        if ours.upper is not None:
+            assert ours.upper == pytest.approx(theirs.high_slope, abs=1e-12)
+        assert (ours.lower is None) == (ours.upper is None) == (n < 4)
+    # Too few points for any rank to reach 95 %: no bound, where scipy clips to the extreme slopes.
+    line = theil_sen(np.arange(3.0), np.array([1.0, 2.0, 3.0]))
+    assert line.lower is None and line.upper is None
 
 
 def test_a_forming_region_or_a_jumping_box_gives_no_time_to_contact():
@@ -299,6 +303,21 @@ def test_a_forming_region_or_a_jumping_box_gives_no_time_to_contact():
         width = 128 + 16 * (t // 2)
         tracks = nearing.update([box(300 - width / 2, width=width)])
     assert tracks[0].motion == "approaching" and 10 < tracks[0].ttc_frames < 40
+
+
+def test_time_to_contact_of_an_object_closing_at_constant_speed():
+    # Width k / (T - t): contact at frame T. The inverse width is a line, so the likeliest time to
+    # contact (1 / expansion) holds however fast the box grows; the reported one is the latest
+    # that the evidence allows, never earlier than the likeliest.
+    tracker = make_tracker(max_misses=5, fps=30.0)
+    contact = 60
+    for t in range(40):
+        width = 40 * contact / (contact - t)
+        tracks = tracker.update([box(320 - width / 2, width=width)])
+    track = tracks[0]
+    assert 1 / track.expansion == pytest.approx(contact - 39, rel=0.03)  # boxes of whole pixels
+    assert contact - 39 <= track.ttc_frames < 1.2 * (contact - 39)
+    assert track.ttc_s == pytest.approx(track.ttc_frames / 30)
 
 
 def test_tracks_are_snapshots_and_one_to_one():

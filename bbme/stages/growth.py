@@ -1,11 +1,17 @@
-"""A box's growth rate, robust to the jumps of block-sized boxes (``docs/ALGORITHM.md`` step 14).
+"""A track's looming, robust to the jumps of block-sized boxes (``docs/ALGORITHM.md`` step 14).
 
-A region's box changes width in whole blocks, and mostly not because the
-object comes nearer: a young region fills in, a limb or a block of shadow
-joins it, a flat shirt's blocks drop out for a frame. A least-squares or
-Kalman rate follows each such jump for many frames; the median of the
-pairwise slopes (Theil and Sen) ignores jumps that are a minority of the
-window, and Sen's rank interval says whether the growth is there at all.
+An object that comes nearer at a constant speed ``V`` from distance ``Z``
+has an image width ``w = f W / Z``, so ``1 / w = Z / (f W)`` falls on a
+straight line in time and reaches 0 at contact: the time to contact is
+where the line through ``1 / w`` crosses zero, ``-(1 / w) / (d(1 / w)/dt)``,
+with no lag however fast the width grows near the end.
+
+A region's box changes width in whole blocks, and often not because the
+object comes nearer: a block gains or loses confidence, a limb joins. A
+least-squares or Kalman line follows each such jump for many frames; the
+median of the pairwise slopes (Theil and Sen) ignores jumps that are a
+minority of the window, and Sen's rank interval says whether the slope is
+there at all.
 """
 
 from __future__ import annotations
@@ -15,59 +21,62 @@ import math
 
 import numpy as np
 
-__all__ = ["GROWTH_Z", "Growth", "theil_sen"]
+__all__ = ["GROWTH_Z", "Line", "theil_sen"]
 
-#: One-sided 95 % normal quantile: a growth whose lower confidence bound is above
-#: zero at this level is taken as real.
+#: One-sided 95 % normal quantile: a slope whose confidence bound on the far
+#: side of zero is still beyond it at this level is taken as real.
 GROWTH_Z = 1.6448536269514722
 
 
-class Growth:
-    """Median slope and lower confidence bound of a series, from :func:`theil_sen`."""
+class Line:
+    """Median slope, its confidence bounds and the line's last value, from :func:`theil_sen`."""
 
-    __slots__ = ("slope", "lower", "level")
+    __slots__ = ("slope", "lower", "upper", "level")
 
-    def __init__(self, slope: float, lower: float | None, level: float):
+    def __init__(self, slope: float, lower: float | None, upper: float | None, level: float):
         self.slope = slope
         self.lower = lower
+        self.upper = upper
         self.level = level
 
 
-def theil_sen(x: np.ndarray, y: np.ndarray, *, z: float = GROWTH_Z) -> Growth:
-    """Theil-Sen slope of ``y`` against ``x``, with Sen's lower confidence bound.
+def theil_sen(x: np.ndarray, y: np.ndarray, *, z: float = GROWTH_Z) -> Line:
+    """Theil-Sen line of ``y`` against ``x``, with Sen's confidence bounds of its slope.
 
     Parameters
     ----------
     x, y : (n,) float arrays
         Distinct, increasing ``x`` (frame numbers) and the values measured there.
     z : float
-        Normal quantile of the bound (one-sided).
+        Normal quantile of each bound (one-sided).
 
     Returns
     -------
-    Growth
-        ``slope``, the median of the ``n (n - 1) / 2`` pairwise slopes;
-        ``lower``, the pairwise slope of rank ``(N - z sqrt(var S)) / 2``
-        in ascending order (Sen 1968, ``var S = n (n - 1) (2n + 5) / 18``,
-        Kendall's statistic without ties in ``x``), or ``None`` when ``n``
-        is too small for any rank to reach that level; ``level``, the
-        line's value at the last ``x``, through ``(median x, median y)``.
+    Line
+        ``slope``, the median of the ``N = n (n - 1) / 2`` pairwise slopes;
+        ``lower`` and ``upper``, the pairwise slopes of ranks
+        ``round((N -+ z sqrt(var S)) / 2)`` in ascending order (Sen 1968,
+        ``var S = n (n - 1) (2n + 5) / 18``, Kendall's statistic without
+        ties in ``x``), each ``None`` when ``n`` is too small for that rank
+        to exist; ``level``, the line's value at the last ``x``, the line
+        passing through ``(median x, median y)``.
 
-    ``scipy.stats.theilslopes`` computes the same slope and interval;
+    ``scipy.stats.theilslopes`` computes the same line and interval;
     written out here because it costs about 0.7 ms a call, more than a
     whole frame of the default preset, for the ten points a track holds.
     """
     n = len(x)
     if n < 2:
-        return Growth(0.0, None, float(y[-1]) if n else 0.0)
+        return Line(0.0, None, None, float(y[-1]) if n else 0.0)
     i, j = _pairs(n)
     slopes = np.sort((y[j] - y[i]) / (x[j] - x[i]))
     slope = _sorted_median(slopes)
     spread = z * math.sqrt(n * (n - 1) * (2 * n + 5) / 18)
-    rank = int(round((len(slopes) - spread) / 2))
-    lower = float(slopes[rank - 1]) if rank >= 1 else None
+    low_rank, high_rank = int(round((len(slopes) - spread) / 2)), int(round((len(slopes) + spread) / 2))
+    lower = float(slopes[low_rank - 1]) if low_rank >= 1 else None
+    upper = float(slopes[high_rank]) if high_rank < len(slopes) else None
     intercept = _sorted_median(np.sort(y)) - slope * _sorted_median(x)
-    return Growth(slope, lower, intercept + slope * float(x[-1]))
+    return Line(slope, lower, upper, intercept + slope * float(x[-1]))
 
 
 @functools.lru_cache(maxsize=None)

@@ -6,10 +6,11 @@ by the overlap of each track's predicted box, one to one
 follows a constant-velocity Kalman filter, so a track knows its velocity
 across the image. Its growth gives the time to contact, ``width / (d width
 / dt)`` (an object approaching at constant speed doubles its width when half
-its distance is left), the growth taken as the Theil-Sen slope of its last
-whole boxes' widths since it was confirmed (:mod:`.growth`), which
-block-sized jumps do not move, and believed only where the slope's lower
-confidence bound shows growth. A box cut by the frame's
+its distance is left), from the Theil-Sen line through the inverse widths of
+its last whole boxes since it was confirmed (:mod:`.growth`: ``1 / width``
+falls linearly to 0 at contact), which block-sized jumps do not move; the
+time to contact reported is the latest that the line's confidence bound
+allows. A box cut by the frame's
 left or right edge (a walker entering or leaving the view) grows and shrinks
 without coming nearer: its width is not measured until the box is whole,
 and then from afresh. A track is *confirmed*
@@ -105,12 +106,14 @@ class Track:
     velocity : float
         Centre column's speed across the image, input pixels per frame (positive to the right).
     expansion : float
-        Relative growth of the width per frame (positive: growing, approaching), the Theil-Sen
-        slope of the last :data:`GROWTH_WINDOW` widths, since the track was confirmed, of boxes
-        that the frame's edges do not cut; 0 until ``confirm_hits`` such widths have been measured.
+        Relative growth of the width per frame (positive: growing, approaching), from the
+        Theil-Sen line through ``1 / width`` of the last :data:`GROWTH_WINDOW` boxes, since the
+        track was confirmed, that the frame's edges do not cut; 0 until ``confirm_hits`` such
+        widths have been measured. ``1 / expansion`` is the likeliest time to contact in frames.
     ttc_frames, ttc_s : float or None
-        Time to contact from the growth, ``1 / expansion``, in frames and (when the frame rate is
-        known) seconds; ``None`` unless the growth's one-sided 95 % lower bound exceeds 0.2 % a frame.
+        Time to contact, in frames and (when the frame rate is known) seconds: the latest
+        contact the growth allows at 95 % (Sen's bound of that line's slope), so that a stop
+        waits for evidence; ``None`` unless that bound is growth of more than 0.2 % a frame.
     motion : str
         ``"approaching"``, ``"receding"``, ``"crossing"``, or ``""`` while too little is known.
     """
@@ -270,16 +273,18 @@ class Tracker:
 
     def _snapshot(self, state: _State) -> Track:
         velocity = state.centre.rate
-        expansion, grows = 0.0, False
+        expansion, ttc_frames = 0.0, None
         width = float(max(state.box.width, 1))
         if len(state.widths) >= self.confirm_hits:
             ages, widths = np.array(state.widths, dtype=np.float64).T
-            growth = theil_sen(ages, widths)
-            width = max(growth.level, 1.0)
-            expansion = growth.slope / width
-            grows = growth.lower is not None and growth.lower / width > MIN_EXPANSION
-        ttc_frames = 1.0 / expansion if grows else None
-        ttc_s = ttc_frames / self.fps if grows and self.fps else None
+            inverse = theil_sen(ages, 1.0 / widths)
+            # Past its zero the line says contact is now: no box is wider than the frame.
+            width = 1.0 / max(inverse.level, 1.0 / (self.extent or 1e6))
+            expansion = -inverse.slope * width
+            slowest = None if inverse.upper is None else -inverse.upper * width  # the growth's 95 % lower bound
+            if slowest is not None and slowest > MIN_EXPANSION:
+                ttc_frames = 1.0 / slowest
+        ttc_s = ttc_frames / self.fps if ttc_frames is not None and self.fps else None
         lateral = abs(velocity) / width
         if state.hits < self.confirm_hits or max(lateral, abs(expansion)) <= MIN_EXPANSION:
             motion = ""
