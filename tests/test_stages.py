@@ -14,10 +14,10 @@ from bbme.presets import PRESETS, Preset, resolve_preset
 from bbme.result import Obstacle
 from bbme.stages.confidence import confident_blocks, searchable_range
 from bbme.stages.egomotion import fit_background
+from bbme.stages.growth import theil_sen
 from bbme.stages.hysteresis import SteeringFilter
 from bbme.stages.moving import moving_blocks
 from bbme.stages.regions import moving_regions
-from bbme.stages.growth import theil_sen
 from bbme.stages.tracking import Tracker, box_iou
 from bbme.synthetic import SyntheticClip
 

@@ -23,8 +23,8 @@ import numpy as np
 
 __all__ = ["GROWTH_Z", "Line", "theil_sen"]
 
-#: One-sided 95 % normal quantile: a slope whose confidence bound on the far
-#: side of zero is still beyond it at this level is taken as real.
+#: One-sided 95 % normal quantile of Sen's bounds: the time to contact acted on
+#: is the latest that the growth allows at this level.
 GROWTH_Z = 1.6448536269514722
 
 

@@ -35,7 +35,7 @@ __all__ = ["Track", "Tracker", "box_iou"]
 MIN_EXPANSION = 0.002
 
 #: Whole-box widths a track keeps for its growth: a third of a second at 30 fps, long enough
-#: for the median slope to outvote a region filling in, short enough to follow a walker's approach.
+#: for the median slope to outvote a block's jump, short enough to follow a walker's approach.
 GROWTH_WINDOW = 10
 
 
