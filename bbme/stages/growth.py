@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,16 +29,13 @@ __all__ = ["GROWTH_Z", "Line", "theil_sen"]
 GROWTH_Z = 1.6448536269514722
 
 
-class Line:
+class Line(NamedTuple):
     """Median slope, its confidence bounds and the line's last value, from :func:`theil_sen`."""
 
-    __slots__ = ("slope", "lower", "upper", "level")
-
-    def __init__(self, slope: float, lower: float | None, upper: float | None, level: float):
-        self.slope = slope
-        self.lower = lower
-        self.upper = upper
-        self.level = level
+    slope: float
+    lower: float | None
+    upper: float | None
+    level: float
 
 
 def theil_sen(x: np.ndarray, y: np.ndarray, *, z: float = GROWTH_Z) -> Line:
