@@ -60,8 +60,8 @@ def theil_sen(x: np.ndarray, y: np.ndarray, *, z: float = GROWTH_Z) -> Line:
         passing through ``(median x, median y)``.
 
     ``scipy.stats.theilslopes`` computes the same line and interval;
-    written out here because it costs about 0.7 ms a call, more than a
-    whole frame of the default preset, for the ten points a track holds.
+    written out here because it costs 30 times as much for the ten points
+    a track holds (``bench/NOTES.md``), a third of a default-preset frame.
     """
     n = len(x)
     if n < 2:
