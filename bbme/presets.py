@@ -74,6 +74,11 @@ class Preset:
         Blocks that the fitted camera motion moves vertically by more than
         this many pixels are not judged (``docs/ALGORITHM.md`` step 12);
         ``None``: every block is.
+    change_spreads : float or None
+        While the camera stands still, a textured block found in place whose
+        cost exceeds the median by this many robust standard deviations has
+        changed and counts as moving (``docs/ALGORITHM.md`` step 12b);
+        ``None``: no block does.
     obstacles : str
         ``"columns"``: the paper's vertical projection (step 9); ``"regions"``:
         connected groups of moving blocks (step 13).
@@ -111,6 +116,7 @@ class Preset:
     spreads: float = 3.0
     min_residual: float = 1.5
     max_vertical: float | None = None
+    change_spreads: float | None = None
     obstacles: str = "columns"
     min_region_blocks: int = 8
     region_bridge: int = 1
@@ -144,15 +150,18 @@ class Preset:
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
                     or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.max_vertical is not None and (isinstance(self.max_vertical, bool)
-                                              or not isinstance(self.max_vertical, numbers.Real)
-                                              or not math.isfinite(self.max_vertical) or self.max_vertical < 0):
-            raise ValueError(f"max_vertical must be None or a finite number >= 0, got {self.max_vertical!r}")
+        for name in ("max_vertical", "change_spreads"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                                      or not math.isfinite(value) or value < 0):
+                raise ValueError(f"{name} must be None or a finite number >= 0, got {value!r}")
         for name, allowed in (("background", BACKGROUNDS), ("obstacles", OBSTACLE_RULES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
         if self.background == "fit" and not self.confidence:
             raise ValueError("background='fit' needs confidence=True: the fit uses only confident blocks")
+        if self.change_spreads is not None and self.background != "fit":
+            raise ValueError("change_spreads needs background='fit': a still camera is told by the fitted field")
         if self.obstacles == "regions" and not self.confidence:
             raise ValueError("obstacles='regions' needs confidence=True: without it the mask stays on the device")
 
@@ -172,9 +181,9 @@ PRESETS: dict[str, Preset] = {
                  "each frame judged alone"),
     "default": Preset(
         "default", "vertical registration, match confidence, a robust ego-motion fit, moving blocks either "
-                   "way, regions, tracking and steering with hysteresis",
+                   "way, changed blocks on a still camera, regions, tracking and steering with hysteresis",
         confidence=True, baseline_s=0.1, vertical_range=3, background="fit", max_vertical=0.5,
-        obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
+        change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }
 
 

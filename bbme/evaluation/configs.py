@@ -42,8 +42,9 @@ STAGES = {
     "+confidence": replace(PRESETS["paper"], name="+confidence", confidence=True,
                            description="the paper's rule over the confident blocks only"),
     "+egomotion": replace(_DEFAULT, name="+egomotion", obstacles="columns", tracking=False, hold=1,
-                          description="vertical registration, confidence, the ego-motion fit and moving blocks "
-                                      "either way; the paper's column projection"),
+                          description="vertical registration, confidence, the ego-motion fit, moving blocks "
+                                      "either way and changed ones on a still camera; the paper's column "
+                                      "projection"),
     "+regions": replace(_DEFAULT, name="+regions", tracking=False, hold=1,
                         description="as +egomotion, obstacles from regions of moving blocks"),
     "+tracking": replace(_DEFAULT, name="+tracking", hold=1,
@@ -55,8 +56,8 @@ CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
     _named("paper", {"preset": "paper"},
            "Kim & Do's rule on the bit-exact block search (the fastest kernel backend here)"),
     _named("default", {"preset": "default"},
-           "the default preset: vertical registration, confidence, ego-motion, regions, tracking, steering "
-           "with hysteresis"),
+           "the default preset: vertical registration, confidence, ego-motion, changed blocks on a still camera, "
+           "regions, tracking, steering with hysteresis"),
     _named("dis-paper", {"preset": "paper", "backend": "opencv-dis"},
            "OpenCV's DIS optical flow (ultrafast) feeding the paper's rule: the baseline to beat"),
     _named("dis-default", {"preset": "default", "backend": "opencv-dis"},

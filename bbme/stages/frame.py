@@ -11,6 +11,7 @@ from ..params import Geometry, Params
 from ..presets import Preset
 from ..result import Obstacle, StepOutputs
 from ..steering import Steering
+from .change import changed_blocks
 from .confidence import confident_blocks
 from .egomotion import BackgroundModel, fit_background
 from .hysteresis import SteeringFilter
@@ -88,6 +89,9 @@ class HostStages:
                                        spread_floor=p.spread_floor, max_terms=p.fit_terms)
                 mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads,
                                      min_residual=p.min_residual, max_vertical=p.max_vertical)
+                if p.change_spreads is not None:
+                    mask |= changed_blocks(out.motion, out.cost, out.texture, model, geometry=g,
+                                           spreads=p.change_spreads, min_texture=p.min_texture)
             else:
                 magnitude = np.abs(out.motion)
                 peak = reference.peak_threshold(reference.histogram(magnitude[valid], g.search_range))
