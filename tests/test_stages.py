@@ -12,6 +12,7 @@ from bbme import reference
 from bbme.params import Params
 from bbme.presets import PRESETS, Preset, resolve_preset
 from bbme.result import Obstacle
+from bbme.stages.change import changed_blocks
 from bbme.stages.confidence import confident_blocks, searchable_range
 from bbme.stages.egomotion import fit_background
 from bbme.stages.growth import theil_sen
@@ -19,7 +20,7 @@ from bbme.stages.hysteresis import SteeringFilter
 from bbme.stages.moving import moving_blocks
 from bbme.stages.regions import moving_regions
 from bbme.stages.tracking import Tracker, box_iou
-from bbme.synthetic import SyntheticClip
+from bbme.synthetic import SyntheticClip, Walker
 
 GEOMETRY = Params(block_size=8, search_range=6, scale=1).geometry((48, 80))  # 6 x 10 blocks
 FIT_GEOMETRY = Params().geometry((480, 640))  # the paper setting: 30 x 40 blocks, R 16
@@ -191,6 +192,67 @@ def test_blocks_the_camera_moves_vertically_are_not_judged():
     slid = np.abs(model.vertical_field()) > 0.5
     assert not level[slid].any() and (level == (every & ~slid)).all()
     assert level[gh // 2 - 1:gh // 2 + 1, 20:23].all()
+
+
+# -- changed blocks ------------------------------------------------------------------------------------
+
+def _still_scene(motion_value=0):
+    """30 x 40 blocks found in place (or all moved by ``motion_value``), costs of noise 300 +- 20."""
+    rng = np.random.default_rng(5)
+    shape = FIT_GEOMETRY.grid_shape
+    motion = np.full(shape, motion_value, np.int32)
+    cost = (300 + rng.integers(-20, 21, shape)).astype(np.int32)
+    texture = np.full(shape, 2000, np.int32)
+    return motion, cost, texture
+
+
+def test_blocks_that_change_while_the_camera_stands_still():
+    motion, cost, texture = _still_scene()
+    cost[10:14, 5] = 900              # a walker's blocks, changing in place
+    cost[3, 30] = 2500                # costs more than its own texture: rows slid vertically
+    cost[20, 20], texture[20, 20] = 900, 50   # no texture to judge by
+    confident = np.ones(motion.shape, bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    changed = changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)
+    assert changed[10:14, 5].all() and changed.sum() == 4
+    # A looser test takes the noise itself for change; a stricter one leaves the walker.
+    assert changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=0.5, min_texture=2).sum() > 100
+    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=60, min_texture=2).any()
+    # Unconfident blocks are judged too (a changing block often fails the uniqueness tests).
+    unsure = confident.copy()
+    unsure[10:14, 5] = False
+    model = fit_background(motion, unsure, min_blocks=20, spread_floor=0.5)
+    assert changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
+
+
+def test_no_block_changes_unless_the_camera_stands_still():
+    motion, cost, texture = _still_scene(motion_value=-4)   # a pan: every block moved
+    cost[10:14, 5] = 900
+    confident = np.ones(motion.shape, bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, None, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    # Too few textured blocks to say what a still block costs.
+    motion, cost, texture = _still_scene()
+    texture[:] = 10
+    texture[0, :19] = 2000
+    cost[0, 0] = 900
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+
+
+def test_a_walker_growing_in_place_before_a_still_camera_is_found_by_its_change():
+    # Straight at the camera: no sideways motion at all, only growth. Without step 12b nothing is found.
+    clip = SyntheticClip(20, pan=0, walkers=(Walker(x=320, y=260, width=90, height=240, speed=0, growth=0.02),),
+                         seed=3)
+    found = {}
+    for preset in ("default", "default:change_spreads=none"):
+        detector = bbme.Detector(backend="numpy", preset=preset)
+        results = [detector.process(clip[i]) for i in range(len(clip))]
+        found[preset] = sum(bool(r is not None and r.obstacles
+                                 and box_iou(r.obstacles[0], Obstacle(*clip.boxes(i)[0])) > 0.3)
+                            for i, r in enumerate(results))
+    assert found["default:change_spreads=none"] == 0 and found["default"] >= 15
 
 
 # -- regions -----------------------------------------------------------------------------------------
@@ -370,6 +432,12 @@ def test_presets_validate_and_resolve():
         with pytest.raises(ValueError, match="max_vertical must be None or a finite number >= 0"):
             replace(PRESETS["default"], max_vertical=bad)
     assert replace(PRESETS["default"], max_vertical=None).max_vertical is None
+    for bad in (-1, float("inf"), False, "6"):
+        with pytest.raises(ValueError, match="change_spreads must be None or a finite number >= 0"):
+            replace(PRESETS["default"], change_spreads=bad)
+    with pytest.raises(ValueError, match="change_spreads needs background='fit'"):
+        replace(PRESETS["paper"], confidence=True, change_spreads=6.0)
+    assert PRESETS["paper"].change_spreads is None and PRESETS["default"].change_spreads == 6.0
     for bad, error, message in ((-1, ValueError, "vertical_range must be >= 0, got -1"),
                                 (65, ValueError, "vertical_range must be <= 64, got 65"),
                                 (1.0, TypeError, "vertical_range must be an integer, got float 1.0"),

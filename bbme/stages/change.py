@@ -65,18 +65,14 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, mo
     -------
     (grid_height, grid_width) bool
     """
-    changed = np.zeros(motion.shape, dtype=bool)
     if model is None or float(np.abs(model.field).max()) >= STILL_FIELD:
-        return changed
+        return np.zeros(motion.shape, dtype=bool)
     g = geometry
-    texture = texture.astype(np.int64)
-    cost = cost.astype(np.int64)
-    candidates = (texture >= min_texture * g.block_size * (g.block_size - 1)) \
-        & (np.abs(motion - model.field) <= STILL_MATCH)
-    costs = cost[candidates]
+    candidates = texture >= min_texture * g.block_size * (g.block_size - 1)
+    candidates &= np.abs(motion - model.field) <= STILL_MATCH
+    costs = cost[candidates].astype(np.float64)
     if costs.size < MIN_STILL_BLOCKS:
-        return changed
-    typical = _median(costs.astype(np.float64))
+        return np.zeros(motion.shape, dtype=bool)
+    typical = _median(costs)
     spread = max(MAD_TO_SIGMA * _median(np.abs(costs - typical)), 1.0)
-    changed[candidates] = (costs > typical + spreads * spread) & (costs < texture[candidates])
-    return changed
+    return candidates & (cost > typical + spreads * spread) & (cost < texture)
