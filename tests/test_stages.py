@@ -211,34 +211,33 @@ def test_blocks_that_change_while_the_camera_stands_still():
     cost[10:14, 5] = 900              # a walker's blocks, changing in place
     cost[3, 30] = 2500                # costs more than its own texture: rows slid vertically
     cost[20, 20], texture[20, 20] = 900, 50   # no texture to judge by
-    confident = np.ones(motion.shape, bool)
-    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
-    changed = changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)
-    assert changed[10:14, 5].all() and changed.sum() == 4
+    motion[25, 10], cost[25, 10] = 1, 900     # found a pixel away: still a candidate
+    motion[25, 12], cost[25, 12] = 2, 900     # two pixels: the search saw it move (step 12's business)
+    changed = changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)
+    assert changed[10:14, 5].all() and changed[25, 10] and changed.sum() == 5
     # A looser test takes the noise itself for change; a stricter one leaves the walker.
-    assert changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=0.5, min_texture=2).sum() > 100
-    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=60, min_texture=2).any()
-    # Unconfident blocks are judged too (a changing block often fails the uniqueness tests).
-    unsure = confident.copy()
-    unsure[10:14, 5] = False
-    model = fit_background(motion, unsure, min_blocks=20, spread_floor=0.5)
-    assert changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
+    assert changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=0.5, min_texture=2).sum() > 100
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=60, min_texture=2).any()
 
 
 def test_no_block_changes_unless_the_camera_stands_still():
     motion, cost, texture = _still_scene(motion_value=-4)   # a pan: every block moved
     cost[10:14, 5] = 900
-    confident = np.ones(motion.shape, bool)
-    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
-    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
-    assert not changed_blocks(motion, cost, texture, None, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    # Half the textured blocks in place is not a still camera; one more than half is.
+    motion, cost, texture = _still_scene()
+    cost[10:14, 5] = 900
+    half = motion.size // 2
+    motion.ravel()[-half:] = 3
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    motion.ravel()[-half] = 0
+    assert changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
     # Too few textured blocks to say what a still block costs.
     motion, cost, texture = _still_scene()
     texture[:] = 10
     texture[0, :19] = 2000
     cost[0, 0] = 900
-    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
-    assert not changed_blocks(motion, cost, texture, model, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
 
 
 def test_a_walker_growing_in_place_before_a_still_camera_is_found_by_its_change():

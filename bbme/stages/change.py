@@ -15,29 +15,29 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import Geometry
-from .egomotion import MAD_TO_SIGMA, BackgroundModel, _median
+from .egomotion import MAD_TO_SIGMA, _median
 
-__all__ = ["STILL_FIELD", "changed_blocks"]
+__all__ = ["STILL_SHARE", "changed_blocks"]
 
-#: A background whose fitted motion stays under half a pixel everywhere is one the integer search
-#: cannot tell from a still camera: half a pixel is the rounding it allows (``spread_floor``).
-STILL_FIELD = 0.5
-#: A still background's winners lie within this many pixels of its field: its blocks matched where they were.
-STILL_MATCH = 1.0
+#: The camera stands still when more than this share of the textured blocks matched exactly in place:
+#: the background is most of what the camera sees (the assumption of the robust fit of step 11).
+STILL_SHARE = 0.5
+#: A still background's winners lie within this many pixels of 0: its blocks matched where they were.
+STILL_MATCH = 1
 #: Fewer candidate blocks than this say nothing about the still background's typical cost.
 MIN_STILL_BLOCKS = 20
 
 
-def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, model: BackgroundModel | None, *,
-                   geometry: Geometry, spreads: float, min_texture: int) -> np.ndarray:
+def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *, geometry: Geometry,
+                   spreads: float, min_texture: int) -> np.ndarray:
     """Blocks that changed while the camera stood still, though the search found them in place.
 
-    Only while the camera is still: the fitted field under
-    :data:`STILL_FIELD` pixels at every block. The candidates are the
-    textured blocks (``texture >= min_texture * S * (S - 1)``, confident or
-    not: a changing block often fails the uniqueness tests) whose winner lies
-    within :data:`STILL_MATCH` pixel of the field. A candidate has *changed*
-    when both hold:
+    The textured blocks (``texture >= min_texture * S * (S - 1)``, confident
+    or not: a changing block often fails the uniqueness tests) say whether
+    the camera stood still between the two frames: it did when more than
+    :data:`STILL_SHARE` of them have motion 0. Then the *candidates* are the
+    textured blocks whose winner lies within :data:`STILL_MATCH` pixel of 0,
+    and a candidate has *changed* when both hold:
 
     * its cost exceeds the candidates' median cost by more than ``spreads``
       robust standard deviations (``1.4826 * MAD`` of the candidates' costs,
@@ -46,15 +46,13 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, mo
     * its cost stays below its texture, the block's own one-pixel
       self-difference: a block whose change outweighs its horizontal
       structure is one whose rows slid vertically (a ceiling lamp's edges
-      while the robot creeps forward, which the field cannot tell from a
-      standstill), not one the row search compares fairly.
+      while the robot creeps forward, most of the image still matching in
+      place), not one the row search compares fairly.
 
     Parameters
     ----------
     motion, cost, texture : (grid_height, grid_width) int32
         The device's maps (steps 4 and 4c).
-    model : BackgroundModel or None
-        Step 11's fit; ``None``: nothing has changed.
     geometry : Geometry
     spreads : float
         Robust standard deviations above the median cost.
@@ -65,11 +63,12 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, mo
     -------
     (grid_height, grid_width) bool
     """
-    if model is None or float(np.abs(model.field).max()) >= STILL_FIELD:
-        return np.zeros(motion.shape, dtype=bool)
     g = geometry
-    candidates = texture >= min_texture * g.block_size * (g.block_size - 1)
-    candidates &= np.abs(motion - model.field) <= STILL_MATCH
+    textured = texture >= min_texture * g.block_size * (g.block_size - 1)
+    still = np.count_nonzero(textured & (motion == 0)) > STILL_SHARE * np.count_nonzero(textured)
+    if not still:
+        return np.zeros(motion.shape, dtype=bool)
+    candidates = textured & (np.abs(motion) <= STILL_MATCH)
     costs = cost[candidates].astype(np.float64)
     if costs.size < MIN_STILL_BLOCKS:
         return np.zeros(motion.shape, dtype=bool)
