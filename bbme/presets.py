@@ -161,7 +161,7 @@ class Preset:
         if self.background == "fit" and not self.confidence:
             raise ValueError("background='fit' needs confidence=True: the fit uses only confident blocks")
         if self.change_spreads is not None and self.background != "fit":
-            raise ValueError("change_spreads needs background='fit': a still camera is told by the fitted field")
+            raise ValueError("change_spreads needs background='fit': its changed blocks join step 12's moving ones")
         if self.obstacles == "regions" and not self.confidence:
             raise ValueError("obstacles='regions' needs confidence=True: without it the mask stays on the device")
 

@@ -196,9 +196,6 @@ def test_blocks_the_camera_moves_vertically_are_not_judged():
 
 # -- changed blocks ------------------------------------------------------------------------------------
 
-ALL = np.ones(FIT_GEOMETRY.grid_shape, bool)
-
-
 def _still_scene(motion_value=0):
     """30 x 40 blocks found in place (or all moved by ``motion_value``), costs of noise 300 +- 20."""
     rng = np.random.default_rng(5)
@@ -216,37 +213,35 @@ def test_blocks_that_change_while_the_camera_stands_still():
     cost[20, 20], texture[20, 20] = 900, 50   # no texture to judge by
     motion[25, 10], cost[25, 10] = 1, 900     # found a pixel away: still a candidate
     motion[25, 12], cost[25, 12] = 2, 900     # two pixels: the search saw it move (step 12's business)
-    changed = changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)
+    changed = changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)
     assert changed[10:14, 5].all() and changed[25, 10] and changed.sum() == 5
     # A looser test takes the noise itself for change; a stricter one leaves the walker.
-    assert changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=0.5, min_texture=2).sum() > 100
-    assert not changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=60, min_texture=2).any()
+    assert changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=0.5, min_texture=2).sum() > 100
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=60, min_texture=2).any()
 
 
 def test_no_block_changes_unless_the_camera_stands_still():
     motion, cost, texture = _still_scene(motion_value=-4)   # a pan: every block moved
     cost[10:14, 5] = 900
-    assert not changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
     # Half the textured blocks in place is not a still camera; one more than half is.
     motion, cost, texture = _still_scene()
     cost[10:14, 5] = 900
     half = motion.size // 2
     motion.ravel()[-half:] = 3
-    assert not changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
     motion.ravel()[-half] = 0
-    assert changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
-    # Only confident blocks say where the background went: unconfident winners are arbitrary.
+    assert changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
+    # Only textured blocks say where the background went: a flat block's winner is arbitrary.
     motion.ravel()[-half:] = 3
-    confident = ALL.copy()
-    confident.ravel()[-half:] = False
-    assert changed_blocks(motion, cost, texture, confident, geometry=FIT_GEOMETRY, spreads=6,
-                          min_texture=2)[10:14, 5].all()
+    texture.ravel()[-half:] = 10
+    assert changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2)[10:14, 5].all()
     # Too few textured blocks to say what a still block costs.
     motion, cost, texture = _still_scene()
     texture[:] = 10
     texture[0, :19] = 2000
     cost[0, 0] = 900
-    assert not changed_blocks(motion, cost, texture, ALL, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
+    assert not changed_blocks(motion, cost, texture, geometry=FIT_GEOMETRY, spreads=6, min_texture=2).any()
 
 
 def test_a_walker_growing_in_place_before_a_still_camera_is_found_by_its_change():

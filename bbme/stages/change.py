@@ -19,7 +19,7 @@ from .egomotion import MAD_TO_SIGMA, _median
 
 __all__ = ["STILL_SHARE", "changed_blocks"]
 
-#: The camera stands still when more than this share of the confident blocks matched exactly in place:
+#: The camera stands still when more than this share of the textured blocks matched exactly in place:
 #: the background is most of what the camera sees (the assumption of the robust fit of step 11).
 STILL_SHARE = 0.5
 #: A still background's winners lie within this many pixels of 0: its blocks matched where they were.
@@ -28,17 +28,18 @@ STILL_MATCH = 1
 MIN_STILL_BLOCKS = 20
 
 
-def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, confident: np.ndarray, *,
-                   geometry: Geometry, spreads: float, min_texture: int) -> np.ndarray:
+def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *, geometry: Geometry,
+                   spreads: float, min_texture: int) -> np.ndarray:
     """Blocks that changed while the camera stood still, though the search found them in place.
 
-    The confident blocks say whether the camera stood still between the two
-    frames: it did when more than :data:`STILL_SHARE` of them have motion 0
-    (an unconfident block's winner is arbitrary). Then the *candidates* are
-    the textured blocks (``texture >= min_texture * S * (S - 1)``, confident
-    or not: a changing block often fails the uniqueness tests) whose winner
-    lies within :data:`STILL_MATCH` pixel of 0, and a candidate has
-    *changed* when both hold:
+    The textured blocks (``texture >= min_texture * S * (S - 1)``, confident
+    or not: a changing block often fails the uniqueness tests) say whether
+    the camera stood still between the two frames: it did when more than
+    :data:`STILL_SHARE` of them matched exactly in place, motion 0. Confident
+    or not: a shaking camera leaves many textured blocks with no good match
+    anywhere, and their winners scatter. Then the *candidates* are the
+    textured blocks whose winner lies within :data:`STILL_MATCH` pixel of 0,
+    and a candidate has *changed* when both hold:
 
     * its cost exceeds the candidates' median cost by more than ``spreads``
       robust standard deviations (``1.4826 * MAD`` of the candidates' costs,
@@ -54,8 +55,6 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, co
     ----------
     motion, cost, texture : (grid_height, grid_width) int32
         The device's maps (steps 4 and 4c).
-    confident : (grid_height, grid_width) bool
-        Step 10's confident blocks.
     geometry : Geometry
     spreads : float
         Robust standard deviations above the median cost.
@@ -68,7 +67,7 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, co
     """
     g = geometry
     textured = texture >= min_texture * g.block_size * (g.block_size - 1)
-    still = np.count_nonzero(confident & (motion == 0)) > STILL_SHARE * np.count_nonzero(confident)
+    still = np.count_nonzero(textured & (motion == 0)) > STILL_SHARE * np.count_nonzero(textured)
     if not still:
         return np.zeros(motion.shape, dtype=bool)
     candidates = textured & (np.abs(motion) <= STILL_MATCH)

@@ -90,7 +90,7 @@ class HostStages:
                 mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads,
                                      min_residual=p.min_residual, max_vertical=p.max_vertical)
                 if p.change_spreads is not None:
-                    mask |= changed_blocks(out.motion, out.cost, out.texture, valid, geometry=g,
+                    mask |= changed_blocks(out.motion, out.cost, out.texture, geometry=g,
                                            spreads=p.change_spreads, min_texture=p.min_texture)
             else:
                 magnitude = np.abs(out.motion)
