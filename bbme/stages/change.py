@@ -32,14 +32,16 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
                    spreads: float, min_texture: int) -> np.ndarray:
     """Blocks that changed while the camera stood still, though the search found them in place.
 
-    The textured blocks (``texture >= min_texture * S * (S - 1)``, confident
-    or not: a changing block often fails the uniqueness tests) say whether
-    the camera stood still between the two frames: it did when more than
-    :data:`STILL_SHARE` of them matched exactly in place, motion 0. Confident
-    or not: a shaking camera leaves many textured blocks with no good match
-    anywhere, and their winners scatter. Then the *candidates* are the
-    textured blocks whose winner lies within :data:`STILL_MATCH` pixel of 0,
-    and a candidate has *changed* when both hold:
+    The textured blocks (``texture >= min_texture * S * (S - 1)``), confident
+    or not, say whether the camera stood still between the two frames: it
+    did when more than :data:`STILL_SHARE` of them matched exactly in place,
+    motion 0. (A shaking camera leaves many textured blocks with no good
+    match anywhere, and their winners scatter; counting only the confident
+    blocks would take it for still between its jolts.) Then the
+    *candidates* are the textured blocks whose winner lies within
+    :data:`STILL_MATCH` pixel of 0 (confident or not again: a changing block
+    often fails the uniqueness tests), and a candidate has *changed* when
+    both hold:
 
     * its cost exceeds the candidates' median cost by more than ``spreads``
       robust standard deviations (``1.4826 * MAD`` of the candidates' costs,
