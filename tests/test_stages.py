@@ -95,7 +95,7 @@ def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
 @pytest.mark.parametrize("size", [1, 2, 3, 10, 11, 1200, 1201])
 def test_the_fits_median_is_numpys(size):
     # The fit's own median (one sort) is np.median exactly, for odd and even counts and with ties.
-    from bbme.stages.egomotion import _median
+    from bbme.stages.robust import median as _median
 
     values = np.random.default_rng(size).integers(-3, 4, size).astype(np.float64) + 0.25 * (size % 2)
     assert _median(values) == np.median(values)

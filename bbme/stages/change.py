@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import Geometry
-from .egomotion import MAD_TO_SIGMA, _median
+from .robust import median, robust_spread
 
 __all__ = ["STILL_SHARE", "changed_blocks"]
 
@@ -76,6 +76,6 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
     costs = cost[candidates].astype(np.float64)
     if costs.size < MIN_STILL_BLOCKS:
         return np.zeros(motion.shape, dtype=bool)
-    typical = _median(costs)
-    spread = max(MAD_TO_SIGMA * _median(np.abs(costs - typical)), 1.0)
+    typical = median(costs)
+    spread = robust_spread(costs - typical, 1.0)
     return candidates & (cost > typical + spreads * spread) & (cost < texture)

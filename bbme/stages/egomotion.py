@@ -21,6 +21,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .robust import median, robust_spread
+
 __all__ = ["TERMS", "BackgroundModel", "fit_background"]
 
 #: The model's terms in order; a fit uses the first 1, 3 or 5 of them (:data:`ORDERS`).
@@ -28,8 +30,6 @@ TERMS = ("1", "x", "y", "x^2", "x*y")
 ORDERS = (1, 3, 5)
 #: Tukey's biweight tuning constant: 95 % efficiency on Gaussian residuals.
 TUKEY_C = 4.685
-#: MAD to standard deviation for Gaussian residuals.
-MAD_TO_SIGMA = 1.4826
 #: A fit of n terms needs this many confident blocks per term, else fewer terms are fitted.
 BLOCKS_PER_TERM = 10
 ITERATIONS = 10
@@ -138,24 +138,6 @@ def _design(grid_height: int, grid_width: int, terms: int) -> _Design:
     return design
 
 
-def _median(values: np.ndarray) -> float:
-    """The median of a non-empty 1-D array, as ``np.median`` gives it.
-
-    A sort, not a partition: motions are integers, and a selection over
-    values with many ties costs several times a (vectorised) sort of them.
-    """
-    n = values.size
-    half = n // 2
-    ordered = np.sort(values)
-    if n % 2:
-        return float(ordered[half])
-    return float(ordered[half - 1] + ordered[half]) / 2
-
-
-def _spread(residuals: np.ndarray, floor: float) -> float:
-    return max(MAD_TO_SIGMA * _median(np.abs(residuals)), floor)
-
-
 def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int, spread_floor: float,
                    max_terms: int = 5) -> BackgroundModel | None:
     """Fit the background's motion field to the confident blocks.
@@ -192,10 +174,10 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     # Row 0: the weights, for the normal matrix; row 1: the weights times the motions, for the right-hand side.
     weighted = np.empty((2, count))
     p = np.zeros(terms)
-    p[0] = _median(u)
+    p[0] = median(u)
     for _ in range(ITERATIONS):
         residuals = u - a @ p
-        z = residuals / (TUKEY_C * _spread(residuals, spread_floor))
+        z = residuals / (TUKEY_C * robust_spread(residuals, spread_floor))
         weights = weighted[0]
         np.maximum(1 - z * z, 0.0, out=weights)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
         weights *= weights
@@ -212,7 +194,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         if converged:
             break
     residuals = u - a @ p
-    spread = _spread(residuals, spread_floor)
+    spread = robust_spread(residuals, spread_floor)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))
     field = (p @ design.terms).reshape(motion.shape)
     return BackgroundModel(tuple(p.tolist()), spread, count, inliers, field)

@@ -22,6 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .robust import median, sorted_median
+
 __all__ = ["GROWTH_Z", "Line", "theil_sen"]
 
 #: One-sided 95 % normal quantile of Sen's bounds: the time to contact acted on
@@ -68,21 +70,15 @@ def theil_sen(x: np.ndarray, y: np.ndarray, *, z: float = GROWTH_Z) -> Line:
         return Line(0.0, None, None, float(y[-1]) if n else 0.0)
     i, j = _pairs(n)
     slopes = np.sort((y[j] - y[i]) / (x[j] - x[i]))
-    slope = _sorted_median(slopes)
+    slope = sorted_median(slopes)
     spread = z * math.sqrt(n * (n - 1) * (2 * n + 5) / 18)
     low_rank, high_rank = int(round((len(slopes) - spread) / 2)), int(round((len(slopes) + spread) / 2))
     lower = float(slopes[low_rank - 1]) if low_rank >= 1 else None
     upper = float(slopes[high_rank]) if high_rank < len(slopes) else None
-    intercept = _sorted_median(np.sort(y)) - slope * _sorted_median(x)
+    intercept = median(y) - slope * sorted_median(x)
     return Line(slope, lower, upper, intercept + slope * float(x[-1]))
 
 
 @functools.lru_cache(maxsize=None)
 def _pairs(n: int):
     return np.triu_indices(n, 1)
-
-
-def _sorted_median(values: np.ndarray) -> float:
-    """Median of an ascending array (np.median costs more than the whole fit at these sizes)."""
-    m = len(values) // 2
-    return float(values[m]) if len(values) % 2 else (float(values[m - 1]) + float(values[m])) / 2
