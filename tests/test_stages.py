@@ -93,13 +93,13 @@ def test_fit_recovers_a_background_with_a_walker_in_it(coefficients):
 
 
 @pytest.mark.parametrize("size", [1, 2, 3, 10, 11, 1200, 1201])
-def test_the_fits_median_is_numpys(size):
-    # The fit's own median (one sort) is np.median exactly, for odd and even counts and with ties.
-    from bbme.stages.robust import median as _median
+def test_the_stages_median_is_numpys(size):
+    # The host stages' own median (one sort) is np.median exactly, for odd and even counts and with ties.
+    from bbme.stages.robust import median
 
     values = np.random.default_rng(size).integers(-3, 4, size).astype(np.float64) + 0.25 * (size % 2)
-    assert _median(values) == np.median(values)
-    assert _median(values[::-1].copy()) == np.median(values)
+    assert median(values) == np.median(values)
+    assert median(values[::-1].copy()) == np.median(values)
 
 
 @pytest.mark.parametrize("terms", [1, 3, 5])
