@@ -12,24 +12,28 @@ Host pieces of a frame, in order (the detector's own code, called piece by piece
 
 * ``check``: the frame's validation (``check_frame``, the shape check);
 * ``upload``: enqueueing the frame's copy to the device;
-* ``launch``: enqueueing steps 1-4 (``frame_cpu``) and the reduction;
+* ``launch``: enqueueing steps 1-4 (``frame_cpu``; a registering stream's
+  rows, shift and search) and the reduction;
 * ``read``: enqueueing the reads of the results (one, or two with the maps);
 * ``wait``: ``finish()``, until the device has done all of it;
 * ``unpack``: the results as :class:`~bbme.result.StepOutputs`;
-* ``stages``: the preset's host stages (steps 9-15), and split: ``confidence``
-  (step 10), ``fit`` (11), ``moving`` (12), ``obstacles`` (9 or 13),
-  ``tracking`` (14), ``steering`` (15).
+* ``stages``: the preset's host stages (steps 9-15, ``HostStages`` itself),
+  and split: ``confidence`` (step 10), ``fit`` (11), ``moving`` (12),
+  ``changed`` (12b), ``obstacles`` (9 or 13), ``tracking`` (14),
+  ``steering`` (15).
 
 Device side (events of the profiling queue, microseconds): ``queued``, from
-the upload's enqueue to its start; ``copy in``; ``frame`` (steps 1-4);
-``reduce``; ``copy out``; and ``gaps``, the device's idle time between its
-commands. ``whole`` is ``Detector.process`` as a user calls it, timed in the
+the upload's enqueue to its start; ``copy in``; ``frame`` (steps 1-4, from
+the copy's end to a marker after the search: a registering stream's
+launches and the gaps between them); ``reduce``; ``copy out``; and
+``gaps``, the device's idle time around the reads. ``whole`` is ``Detector.process`` as a user calls it, timed in the
 same rounds.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import time
@@ -43,26 +47,35 @@ from bbme import benchmark
 from bbme.params import check_frame
 
 HOST = ("check", "upload", "launch", "read", "wait", "unpack", "stages")
-#: The host stages, split (``confidence``, ``fit`` and ``moving`` for presets with match confidence).
-STAGES = ("confidence", "fit", "moving", "obstacles", "tracking", "steering")
+#: The host stages, split (``confidence`` to ``changed`` for presets with match confidence).
+STAGES = ("confidence", "fit", "moving", "changed", "obstacles", "tracking", "steering")
 DEVICE = ("queued", "copy in", "frame", "reduce", "copy out", "gaps")
 
 
-def _detector(backend: str, preset: str, maps: bool, config) -> bbme.Detector:
+def detector_for(backend: str, preset: str, maps: bool, config) -> bbme.Detector:
     return bbme.Detector(backend=backend, variant="cpu", preset=preset, maps=maps, block_size=config.block_size,
                          search_range=config.search_range, scale=config.scale)
 
 
-def _cpu_stream(detector: bbme.Detector):
+def cpu_stream(detector: bbme.Detector):
     """The OpenCL stream inside the detector's one time-baseline slot (no fps: one) and its fault guard."""
     (guarded,) = detector._stream._streams
     return guarded._stream
 
 
-def _pieces(detector: bbme.Detector, frame: np.ndarray) -> tuple[dict, dict]:
-    """One frame through the detector's steps, each timed; the stream's queue must be a profiling queue."""
+def pieces(detector: bbme.Detector, frame: np.ndarray, stage_times: dict) -> tuple[dict, dict, tuple]:
+    """One frame through the detector's steps, each timed; the stream's queue must be a profiling queue,
+    and the host stages timed by :func:`timed_stages` into ``stage_times``. Returns the host times,
+    the device events, and what the frame gave (its :class:`~bbme.result.StepOutputs` and the host
+    stages' findings), which are ``Detector.process``'s own (``tests/test_fixed_costs.py``).
+
+    The device commands are those of ``CpuStream.run`` for a primed frame, in its order: the frame's
+    copy, steps 1-4 in one launch (a registering stream: the rows' launch, then the shift and the
+    search, ``match()``), the reduction, the reads; markers after the steps and after the reduction
+    carry the device's timestamps of each group.
+    """
     clock = time.perf_counter
-    stream = _cpu_stream(detector)
+    stream = cpu_stream(detector)
     queue = stream.queue
     host, events = {}, {}
     t0 = clock()
@@ -72,11 +85,12 @@ def _pieces(detector: bbme.Detector, frame: np.ndarray) -> tuple[dict, dict]:
     frames = frame[None]
     events["copy in"] = cl.enqueue_copy(queue, stream.frames_buffer, frames, is_blocking=False)
     t2 = clock()
-    whole = stream._whole_frame[stream._slot]
-    events["frame"] = cl.enqueue_nd_range_kernel(queue, whole.kernel, whole.global_size, whole.local_size)
-    (reduce_launch,) = stream._reduce
-    events["reduce"] = cl.enqueue_nd_range_kernel(queue, reduce_launch.kernel, reduce_launch.global_size,
-                                                  reduce_launch.local_size)
+    stream._whole_frame[stream._slot].enqueue(queue)
+    if stream.registration is not None:
+        stream.match()
+    events["frame"] = cl.enqueue_marker(queue)
+    stream.reduce()
+    events["reduce"] = cl.enqueue_marker(queue)
     t3 = clock()
     reads = [cl.enqueue_copy(queue, stream._host["small"], stream.small, is_blocking=False)]
     if detector.maps or stream.confidence:
@@ -84,106 +98,89 @@ def _pieces(detector: bbme.Detector, frame: np.ndarray) -> tuple[dict, dict]:
     t4 = clock()
     queue.finish()
     t5 = clock()
-    outputs = _unpack(stream, detector.maps)
+    outputs = stream._outputs(stream._host, detector.maps)
     stream.advance()
     detector._stream._frame += 1  # the bookkeeping of Detector.process, which these pieces stand for
     detector._index += 1
     detector._collected += 1
+    stage_times.update(dict.fromkeys(STAGES, 0.0))
     t6 = clock()
-    stages = _stage_times(detector, outputs[0])
+    findings = detector._stages(outputs[0], 0)
     t7 = clock()
     host.update(check=t1 - t0, upload=t2 - t1, launch=t3 - t2, read=t4 - t3, wait=t5 - t4, unpack=t6 - t5,
-                stages=t7 - t6, **stages)
+                stages=t7 - t6, **stage_times)
     del geometry
     events["copy out"] = reads
-    return host, events
+    return host, events, (outputs[0], findings)
 
 
-def _stage_times(detector: bbme.Detector, out) -> dict:
-    """The preset's host stages (``HostStages.__call__``, step by step), each timed, and the Result."""
+#: The functions of ``bbme.stages.frame`` that each host stage calls, timed in place (step numbers of
+#: docs/ALGORITHM.md); what the stages do between them (the projection, the column extents) is in
+#: ``stages`` only.
+STAGE_FUNCTIONS = {"confident_blocks": "confidence", "fit_background": "fit", "moving_blocks": "moving",
+                   "changed_blocks": "changed", "moving_regions": "obstacles"}
+
+
+@contextlib.contextmanager
+def timed_stages(detector: bbme.Detector):
+    """Time the host stages as ``HostStages.__call__`` runs them: its own code, with a clock around
+    each stage function it calls (the module's names, the trackers' and filters' ``update``)."""
     from bbme import reference
-    from bbme.stages.confidence import confident_blocks
-    from bbme.stages.egomotion import fit_background
-    from bbme.stages.moving import moving_blocks
-    from bbme.stages.regions import moving_regions
+    from bbme.stages import frame as host_stages
 
     clock = time.perf_counter
-    stages, p, g = detector._stages, detector.preset, detector._geometry
     times = dict.fromkeys(STAGES, 0.0)
-    t = clock()
-    if p.confidence:
-        valid = confident_blocks(out.motion, out.cost, out.second, out.texture, geometry=g, uniqueness=p.uniqueness,
-                                 distinctness=p.distinctness, min_texture=p.min_texture)
-        times["confidence"], t = clock() - t, clock()
-        model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks, spread_floor=p.spread_floor,
-                               max_terms=p.fit_terms)
-        times["fit"], t = clock() - t, clock()
-        mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads, min_residual=p.min_residual)
-        mask.sum(axis=0).astype(np.int32)  # the Result's projection and column extents, as the detector makes them
-        reference.column_extents(mask)
-        times["moving"], t = clock() - t, clock()
-        detections = moving_regions(mask, block_size=g.block_size, scale=g.scale, min_blocks=p.min_region_blocks,
-                                    bridge=p.region_bridge)
-    else:
-        detections = reference.find_obstacles(out.projection, out.column_top, out.column_bottom,
-                                               block_size=g.block_size, scale=g.scale,
-                                               min_column_blocks=detector.params.min_column_blocks)
-    times["obstacles"], t = clock() - t, clock()
-    tracks, obstacles = None, detections
-    if stages._trackers is not None:
-        tracks = stages._trackers[0].update(detections)
-        obstacles = sorted((k.box for k in tracks if k.confirmed), key=lambda o: (-o.area, o.x0))
-    times["tracking"], t = clock() - t, clock()
-    stages._filters[0].update(obstacles, tracks or [], g.width)
-    times["steering"] = clock() - t
-    return times
 
+    def timed(function, stage):
+        def call(*args, **kwargs):
+            start = clock()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                times[stage] += clock() - start
+        return call
 
-def _unpack(stream, maps: bool):
-    """The unpacking half of ``OpenCLStream.download`` (the reads are already done)."""
-    from bbme.result import StepOutputs
-
-    g = stream.geometry
-    bins, w = g.bins, g.grid_width
-    record = stream._host["small"][0]
-    out = StepOutputs(histogram=record[:bins].copy(), threshold=int(record[bins]),
-                      projection=record[bins + 1:bins + 1 + w].copy(),
-                      column_top=record[bins + 1 + w:bins + 1 + 2 * w].copy(),
-                      column_bottom=record[bins + 1 + 2 * w:bins + 1 + 3 * w].copy())
-    planes = dict(zip(stream.planes, stream._host["maps"][0]))
-    if maps or stream.confidence:
-        out.motion, out.cost = planes["motion"].copy(), planes["cost"].copy()
-    if maps:
-        out.mask, out.motion_image = planes["mask"].astype(bool), planes["motion_image"].astype(np.uint8)
-    if stream.confidence:
-        out.second, out.texture = planes["second"].copy(), planes["texture"].copy()
-    return [out]
+    stages = detector._stages
+    patched = [(host_stages, name, stage) for name, stage in STAGE_FUNCTIONS.items()]
+    patched.append((reference, "find_obstacles", "obstacles"))
+    patched += [(tracker, "update", "tracking") for tracker in stages._trackers or ()]
+    patched += [(steering, "update", "steering") for steering in stages._filters]
+    originals = [getattr(owner, name) for owner, name, _ in patched]
+    for (owner, name, stage), function in zip(patched, originals):
+        setattr(owner, name, timed(function, stage))
+    try:
+        yield times
+    finally:
+        for (owner, name, _), function in zip(patched, originals):
+            if name == "update":
+                delattr(owner, name)  # the instance's attribute; the class's method shows again
+            else:
+                setattr(owner, name, function)
 
 
 def _device_times(events: dict) -> dict:
-    copy_out = events["copy out"]
-    order = [events["copy in"], events["frame"], events["reduce"], *copy_out]
-    spans = [(e.profile.start, e.profile.end) for e in order]
-    busy = sum(end - start for start, end in spans)
-    out = {"copy in": spans[0][1] - spans[0][0], "frame": spans[1][1] - spans[1][0],
-           "reduce": spans[2][1] - spans[2][0], "copy out": sum(end - start for start, end in spans[3:]),
-           "gaps": (spans[-1][1] - spans[0][0]) - busy,
-           "queued": spans[0][0] - events["copy in"].profile.queued}
+    copy_in, frame_done, reduce_done = events["copy in"], events["frame"].profile.end, events["reduce"].profile.end
+    reads = [(e.profile.start, e.profile.end) for e in events["copy out"]]
+    copy_out = sum(end - start for start, end in reads)
+    out = {"queued": copy_in.profile.start - copy_in.profile.queued,
+           "copy in": copy_in.profile.end - copy_in.profile.start,
+           "frame": frame_done - copy_in.profile.end, "reduce": reduce_done - frame_done,
+           "copy out": copy_out, "gaps": reads[-1][1] - reduce_done - copy_out}
     return {k: v / 1e3 for k, v in out.items()}
 
 
 def measure(backend: str, config, preset: str, maps: bool, frames: np.ndarray, count: int) -> dict:
     feeder = benchmark.FrameFeeder(frames)
-    detector = _detector(backend, preset, maps, config)
+    detector = detector_for(backend, preset, maps, config)
     detector.process(feeder.next()[0])
-    stream = _cpu_stream(detector)
+    stream = cpu_stream(detector)
     host = {k: [] for k in HOST + STAGES}
     device = {k: [] for k in DEVICE}
     whole = []
-    with stream.profiled():
+    with stream.profiled(), timed_stages(detector) as stage_times:
         for _ in range(count):
-            pieces, events = _pieces(detector, feeder.next()[0])
-            for k, v in pieces.items():
+            host_times, events, _ = pieces(detector, feeder.next()[0], stage_times)
+            for k, v in host_times.items():
                 host[k].append(v * 1e6)
             for k, v in _device_times(events).items():
                 device[k].append(v)
