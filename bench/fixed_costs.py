@@ -26,8 +26,8 @@ Device side (events of the profiling queue, microseconds): ``queued``, from
 the upload's enqueue to its start; ``copy in``; ``frame`` (steps 1-4, from
 the copy's end to a marker after the search: a registering stream's
 launches and the gaps between them); ``reduce``; ``copy out``; and
-``gaps``, the device's idle time around the reads. ``whole`` is ``Detector.process`` as a user calls it, timed in the
-same rounds.
+``gaps``, the device's idle time around the reads. ``whole`` is
+``Detector.process`` as a user calls it, timed in the same rounds.
 """
 
 from __future__ import annotations
@@ -158,7 +158,7 @@ def timed_stages(detector: bbme.Detector):
                 setattr(owner, name, function)
 
 
-def _device_times(events: dict) -> dict:
+def device_times(events: dict) -> dict:
     copy_in, frame_done, reduce_done = events["copy in"], events["frame"].profile.end, events["reduce"].profile.end
     reads = [(e.profile.start, e.profile.end) for e in events["copy out"]]
     copy_out = sum(end - start for start, end in reads)
@@ -182,7 +182,7 @@ def measure(backend: str, config, preset: str, maps: bool, frames: np.ndarray, c
             host_times, events, _ = pieces(detector, feeder.next()[0], stage_times)
             for k, v in host_times.items():
                 host[k].append(v * 1e6)
-            for k, v in _device_times(events).items():
+            for k, v in device_times(events).items():
                 device[k].append(v)
     for _ in range(count):
         frame = feeder.next()[0]

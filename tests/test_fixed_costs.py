@@ -66,7 +66,7 @@ def test_the_pieces_compute_what_process_does(study, frames, preset, maps):
             # Each stage the preset runs, and only those, ran under its own clock.
             ran = set(study.STAGES) if preset == "default" else {"obstacles", "steering"}
             assert {name for name in study.STAGES if host[name] > 0} == ran, host
-            assert study._device_times(events)["frame"] > 0
+            assert study.device_times(events)["frame"] > 0
     # The timers are gone again: the stage functions and the trackers' methods are the library's own.
     from bbme.stages import frame as host_stages
     from bbme.stages.egomotion import fit_background
