@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import bbme
 from bbme import benchmark
 from bbme.backends import get_backend
 
