@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..params import Geometry
+from .confidence import textured_blocks
 from .robust import median, robust_spread
 
 __all__ = ["STILL_SHARE", "changed_blocks"]
@@ -67,8 +68,7 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
     -------
     (grid_height, grid_width) bool
     """
-    g = geometry
-    textured = texture >= min_texture * g.block_size * (g.block_size - 1)
+    textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
     still = np.count_nonzero(textured & (motion == 0)) > STILL_SHARE * np.count_nonzero(textured)
     if not still:
         return np.zeros(motion.shape, dtype=bool)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..params import Geometry
 
-__all__ = ["searchable_range", "confident_blocks"]
+__all__ = ["searchable_range", "textured_blocks", "confident_blocks"]
 
 
 @lru_cache(maxsize=64)
@@ -30,6 +30,13 @@ def searchable_range(geometry: Geometry) -> tuple[np.ndarray, np.ndarray]:
     for limits in (lowest, highest):
         limits.setflags(write=False)
     return lowest, highest
+
+
+def textured_blocks(texture: np.ndarray, *, geometry: Geometry, min_texture: int) -> np.ndarray:
+    """(grid_height, grid_width) bool: blocks of at least ``min_texture`` grey levels per pixel pair,
+    ``texture >= min_texture * S * (S - 1)`` (step 10's texture test)."""
+    pairs = geometry.block_size * (geometry.block_size - 1)
+    return texture.astype(np.int64) >= min_texture * pairs
 
 
 def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, texture: np.ndarray, *,
@@ -69,8 +76,7 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
     (grid_height, grid_width) bool
     """
     g = geometry
-    pairs = g.block_size * (g.block_size - 1)
-    textured = texture.astype(np.int64) >= min_texture * pairs
+    textured = textured_blocks(texture, geometry=g, min_texture=min_texture)
     best, runner_up = cost.astype(np.int64), second.astype(np.int64)
     unique = (100 * runner_up > (100 + uniqueness) * best) \
         & (100 * (runner_up - best) >= distinctness * texture.astype(np.int64))
