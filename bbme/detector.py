@@ -209,7 +209,8 @@ class _StreamingBase:
             motion_image=out.motion_image, column_top=found.column_top, column_bottom=found.column_bottom,
             steering=found.steering, detections=found.detections, tracks=found.tracks or [],
             valid=found.valid if maps else None, second=out.second if maps else None,
-            texture=out.texture if maps else None, background=found.background,
+            texture=out.texture if maps else None,
+            vertical_texture=out.vertical_texture if maps else None, background=found.background,
             frame_gap=min(self.frame_gap, frame_index),
         )
 

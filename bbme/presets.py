@@ -55,6 +55,12 @@ class Preset:
         Percent of the block's texture (its SAD against itself shifted by a
         pixel) by which every candidate more than a pixel from the winner
         must be worse than the winner.
+    vertical_distinctness : int
+        While the camera moves, percent of the block's vertical texture (its
+        SAD against itself shifted by a row) by which every candidate more
+        than a pixel from the winner must be worse than the winner: what a
+        vertical slide of that fraction of a pixel would change the cost by
+        (``docs/ALGORITHM.md`` step 10); 0 leaves the test out.
     min_texture : int
         Mean absolute horizontal gradient, grey levels, a block needs.
     background : str
@@ -108,6 +114,7 @@ class Preset:
     vertical_range: int = 0
     uniqueness: int = 15
     distinctness: int = 50
+    vertical_distinctness: int = 0
     min_texture: int = 2
     background: str = "peak"
     fit_terms: int = 5
@@ -130,7 +137,8 @@ class Preset:
     stop_ttc_frames: float = 15.0
 
     def __post_init__(self) -> None:
-        for name in ("uniqueness", "distinctness", "min_texture", "min_fit_blocks", "region_bridge"):
+        for name in ("uniqueness", "distinctness", "vertical_distinctness", "min_texture", "min_fit_blocks",
+                     "region_bridge"):
             check_int(name, getattr(self, name), minimum=0)
         check_int("vertical_range", self.vertical_range, minimum=0, maximum=MAX_VERTICAL_RANGE)
         for name in ("min_region_blocks", "confirm_hits", "confirm_window", "hold"):
@@ -160,6 +168,8 @@ class Preset:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
         if self.background == "fit" and not self.confidence:
             raise ValueError("background='fit' needs confidence=True: the fit uses only confident blocks")
+        if self.vertical_distinctness and not self.confidence:
+            raise ValueError("vertical_distinctness needs confidence=True: it is one of the confidence tests")
         if self.change_spreads is not None and self.background != "fit":
             raise ValueError("change_spreads needs background='fit': its changed blocks join step 12's moving ones")
         if self.obstacles == "regions" and not self.confidence:
@@ -182,7 +192,8 @@ PRESETS: dict[str, Preset] = {
     "default": Preset(
         "default", "vertical registration, match confidence, a robust ego-motion fit, moving blocks either "
                    "way, changed blocks on a still camera, regions, tracking and steering with hysteresis",
-        confidence=True, baseline_s=0.1, vertical_range=3, background="fit", max_vertical=0.5,
+        confidence=True, baseline_s=0.1, vertical_range=3, vertical_distinctness=50, background="fit",
+        max_vertical=0.5,
         change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }
 

@@ -17,7 +17,7 @@ __all__ = [
     "GREY_WEIGHTS", "to_grey", "downscale", "preprocess", "motion_order", "motion_rank",
     "searched_rows", "row_sums", "shift_costs", "vertical_shift", "register_rows",
     "registered_previous",
-    "block_match", "runner_up", "texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
+    "block_match", "runner_up", "texture", "vertical_texture", "NO_RUNNER_UP", "magnitude_image", "histogram", "peak_threshold", "column_extents",
     "find_obstacles", "reduce",
 ]
 
@@ -248,6 +248,29 @@ def texture(cur: np.ndarray, block_size: int) -> np.ndarray:
     gh, gw = height // s, width // s
     blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
     return np.abs(np.diff(blocks, axis=3)).sum(axis=(1, 3)).astype(np.int32)
+
+
+def vertical_texture(cur: np.ndarray, block_size: int) -> np.ndarray:
+    """Vertical gradient energy of each block (step 4c): the SAD of the block against itself shifted by one row.
+
+    Parameters
+    ----------
+    cur : (H, W) uint8
+        The current processed grey frame.
+    block_size : int
+        S.
+
+    Returns
+    -------
+    (H // S, W // S) int32
+        ``sum |cur[y + 1, x] - cur[y, x]|`` over the block's ``S`` columns and
+        its ``S - 1`` pairs of vertically adjacent pixels (0 when S = 1).
+    """
+    s = block_size
+    height, width = cur.shape
+    gh, gw = height // s, width // s
+    blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
+    return np.abs(np.diff(blocks, axis=1)).sum(axis=(1, 3)).astype(np.int32)
 
 
 def magnitude_image(magnitude: np.ndarray, search_range: int) -> np.ndarray:

@@ -62,7 +62,7 @@ class StepOutputs:
     motion, cost : (grid_height, grid_width) int32, or None
     mask : (grid_height, grid_width) bool, or None
     motion_image : (grid_height, grid_width) uint8, or None
-    second, texture : (grid_height, grid_width) int32, or None
+    second, texture, vertical_texture : (grid_height, grid_width) int32, or None
         The match-confidence outputs (steps 4b and 4c), from confidence streams only.
     """
 
@@ -77,6 +77,7 @@ class StepOutputs:
     motion_image: np.ndarray | None = None
     second: np.ndarray | None = None
     texture: np.ndarray | None = None
+    vertical_texture: np.ndarray | None = None
 
 
 @dataclass
@@ -121,8 +122,9 @@ class Result:
         The live tracks (confirmed or not), for presets that track; else empty.
     valid : (grid_height, grid_width) bool or None
         Confident blocks (presets with match confidence, ``maps=True``).
-    second, texture : (grid_height, grid_width) int32 or None
-        Runner-up cost and texture of each block (presets with match confidence, ``maps=True``).
+    second, texture, vertical_texture : (grid_height, grid_width) int32 or None
+        Runner-up cost and horizontal and vertical texture of each block (presets with match
+        confidence, ``maps=True``).
     background : BackgroundModel or None
         The fitted background motion (presets that fit one); ``None`` also
         when too few blocks were confident to fit it.
@@ -152,6 +154,7 @@ class Result:
     valid: np.ndarray | None = None
     second: np.ndarray | None = None
     texture: np.ndarray | None = None
+    vertical_texture: np.ndarray | None = None
     background: object | None = None
     frame_gap: int = 1
 

@@ -9,7 +9,7 @@
  *   SEARCH_EXTENT             min(R, PROC_W - S): no offset beyond it fits in the frame
  *   GRID_H, GRID_W            block grid
  *   BINS                      histogram bins, R + 1
- *   MAPS_PLANES               int32 planes of a stream's grid maps: 4, or 6 for a confidence stream
+ *   MAPS_PLANES               int32 planes of a stream's grid maps: 4, or 7 for a confidence stream
  *
  * A confidence stream (docs/ALGORITHM.md steps 4b and 4c) also defines CONFIDENCE, and
  * RANK_BITS and WIDE_KEYS for its packed search keys (see below); the code for it is compiled
@@ -38,7 +38,7 @@
 
 /* The grid maps of every stream in one buffer, so that they come back in one read: per stream
  * MAPS_PLANES planes of GRID_SIZE int32 (motion, cost, mask, motion image, then for a
- * confidence stream the runner-up cost and the texture); MAP_AT(b, plane, i) indexes block i
+ * confidence stream the runner-up cost and the horizontal and vertical texture); MAP_AT(b, plane, i) indexes block i
  * (by * GRID_W + bx) of plane `plane` of stream b. */
 #define PLANE_MOTION 0
 #define PLANE_COST 1
@@ -46,6 +46,7 @@
 #define PLANE_IMAGE 3
 #define PLANE_SECOND 4
 #define PLANE_TEXTURE 5
+#define PLANE_VERTICAL_TEXTURE 6
 #define MAPS_STRIDE ((size_t)MAPS_PLANES * GRID_SIZE)
 #define MAP_AT(b, plane, i) ((size_t)(b) * MAPS_STRIDE + (size_t)(plane) * GRID_SIZE + (size_t)(i))
 
@@ -297,12 +298,50 @@ uint block_texture(__global const uchar *block)
 #endif
 }
 
-/* The texture of every block of block row by of stream b of a processed frame. */
+/* Step 4c's vertical texture of the block at `block`: the sum over its columns of |p[y + 1] - p[y]|
+ * for its S - 1 pairs of vertically adjacent pixels. For S = 8 and 16 a row is one vector. */
+uint block_vertical_texture(__global const uchar *block)
+{
+#if BLOCK_SIZE == 8
+    ushort8 sums = (ushort8)(0);
+    uchar8 above = LOAD8(0, block);
+    for (int r = 1; r < BLOCK_SIZE; ++r) {
+        const uchar8 a = LOAD8(0, block + r * PITCH);
+        sums += convert_ushort8((a > above ? a : above) - (a > above ? above : a));
+        above = a;
+    }
+    return total_of_lanes8(sums);
+#elif BLOCK_SIZE == 16
+    ushort16 sums = (ushort16)(0);
+    uchar16 above = LOAD16(0, block);
+    for (int r = 1; r < BLOCK_SIZE; ++r) {
+        const uchar16 a = LOAD16(0, block + r * PITCH);
+        sums += convert_ushort16((a > above ? a : above) - (a > above ? above : a));
+        above = a;
+    }
+    return total_of_lanes16(sums);
+#else
+    uint sum = 0;
+    for (int r = 0; r + 1 < BLOCK_SIZE; ++r)
+        for (int i = 0; i < BLOCK_SIZE; ++i)
+            sum += pixel_difference(block[(r + 1) * PITCH + i], block[r * PITCH + i]);
+    return sum;
+#endif
+}
+
+/* Both textures of block i of stream b, whose top-left pixel is at `block`. */
+void store_textures(__global const uchar *block, __global int *restrict maps, int b, int i)
+{
+    maps[MAP_AT(b, PLANE_TEXTURE, i)] = (int)block_texture(block);
+    maps[MAP_AT(b, PLANE_VERTICAL_TEXTURE, i)] = (int)block_vertical_texture(block);
+}
+
+/* The textures of every block of block row by of stream b of a processed frame. */
 void texture_row(__global const uchar *restrict processed, __global int *restrict maps, int by, int b)
 {
     __global const uchar *row = processed + b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD;
     for (int bx = 0; bx < GRID_W; ++bx)
-        maps[MAP_AT(b, PLANE_TEXTURE, by * GRID_W + bx)] = (int)block_texture(row + bx * BLOCK_SIZE);
+        store_textures(row + bx * BLOCK_SIZE, maps, b, by * GRID_W + bx);
 }
 #endif
 

@@ -1,5 +1,5 @@
 /* Steps 1-2 (grey + downscale), 5-8 (histogram, threshold, mask, projection) and, for
- * confidence streams, 4c (texture) for every match variant. Every kernel's last NDRange
+ * confidence streams, 4c (textures) for every match variant. Every kernel's last NDRange
  * dimension is the stream of the batch.
  */
 
@@ -160,7 +160,7 @@ __kernel void reduce_stream(__global int *restrict maps, __global int *restrict 
 }
 
 #ifdef CONFIDENCE
-/* Step 4c: the texture of every block of the current processed frame, one work-item per block
+/* Step 4c: the textures of every block of the current processed frame, one work-item per block
  * (GPUs). NDRange: (GRID_W rounded up, GRID_H rounded up, batch). */
 __kernel void texture(__global const uchar *restrict processed, __global int *restrict maps)
 {
@@ -168,7 +168,7 @@ __kernel void texture(__global const uchar *restrict processed, __global int *re
     if (bx >= GRID_W || by >= GRID_H)
         return;
     __global const uchar *block = processed + b * FRAME_STRIDE + (size_t)by * BLOCK_SIZE * PITCH + PAD + bx * BLOCK_SIZE;
-    maps[MAP_AT(b, PLANE_TEXTURE, by * GRID_W + bx)] = (int)block_texture(block);
+    store_textures(block, maps, b, by * GRID_W + bx);
 }
 
 /* texture() for CPU devices: one work-item per block row (texture_row()). NDRange: (GRID_H, batch). */

@@ -243,7 +243,7 @@ def match_candidates_kernel(block_size: int, layout: CandidateLayout):
         proc_w: int,
         grid_w: int,
     ):
-        """prev, cur : (batch, PH, PW) uint8; maps : (batch, 4 or 6, grid_h, grid_w) int32 (planes 0,
+        """prev, cur : (batch, PH, PW) uint8; maps : (batch, 4 or 7, grid_h, grid_w) int32 (planes 0,
         1 and, for a confidence layout, 4 written).
 
         ``block_size`` repeats S as a run-time value: loops over it are then

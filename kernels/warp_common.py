@@ -176,6 +176,7 @@ def block_sad_bounded(
 #: Planes of the maps array that a confidence stream adds after motion, cost, mask and motion image.
 SECOND_PLANE = wp.constant(4)
 TEXTURE_PLANE = wp.constant(5)
+VERTICAL_TEXTURE_PLANE = wp.constant(6)
 
 #: The four smallest packed search keys of a block so far, smallest first. A key is
 #: ``(SAD << 32) | rank`` in int64 (SADs are below 2**31, ranks below 2**32), so that of two
@@ -258,10 +259,11 @@ def texture(
     block_size: int,
     lanes: int,
 ):
-    """Step 4c: per block, the sum over its rows of ``|p[x + 1] - p[x]|`` for its S - 1 pairs of adjacent pixels.
+    """Step 4c: per block, the sum over its rows of ``|p[x + 1] - p[x]|`` for its S - 1 pairs of adjacent
+    pixels (plane 5), and over its columns of ``|p[y + 1] - p[y]|`` for its S - 1 pairs (plane 6).
 
-    proc : (batch, PH, PW) uint8, the current processed frame; maps : (batch, 6, grid_h,
-    grid_w) int32, plane 5 written. Launched over (batch, block rows, lanes), blocks strided by
+    proc : (batch, PH, PW) uint8, the current processed frame; maps : (batch, 7, grid_h,
+    grid_w) int32, planes 5 and 6 written. Launched over (batch, block rows, lanes), blocks strided by
     ``lanes``. Its own module: only confidence streams compile it.
     """
     b, row, lane = wp.tid()
@@ -272,9 +274,14 @@ def texture(
     while gx < grid_w:
         x0 = gx * block_size
         total = int(0)
+        vertical = int(0)
         for dy in range(block_size):
             y = y0 + dy
             for dx in range(block_size - 1):
                 total += wp.abs(int(proc[b, y, x0 + dx + 1]) - int(proc[b, y, x0 + dx]))
+            if dy + 1 < block_size:
+                for dx in range(block_size):
+                    vertical += wp.abs(int(proc[b, y + 1, x0 + dx]) - int(proc[b, y, x0 + dx]))
         maps[b, TEXTURE_PLANE, gy, gx] = total
+        maps[b, VERTICAL_TEXTURE_PLANE, gy, gx] = vertical
         gx += lanes

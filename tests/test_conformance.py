@@ -49,7 +49,7 @@ def assert_same_result(ref: bbme.Result, dev: bbme.Result, maps: bool = True):
     assert dev.detections == ref.detections and dev.tracks == ref.tracks and dev.steering == ref.steering
     if ref.valid is not None and maps:
         assert_same_array("valid", ref.valid, dev.valid)
-        for name in ("second", "texture"):
+        for name in ("second", "texture", "vertical_texture"):
             assert_same_array(name, getattr(ref, name), getattr(dev, name))
 
 

@@ -1,7 +1,7 @@
 """Conformance of confidence streams: every kernel backend and variant equals the reference bit for bit.
 
 A confidence stream (``open_stream(..., confidence=True)``) also returns each
-block's runner-up cost ``second`` and its ``texture`` (docs/ALGORITHM.md steps
+block's runner-up cost ``second``, its ``texture`` and ``vertical_texture`` (docs/ALGORITHM.md steps
 4b and 4c). As in tests/test_conformance.py, each test body runs once on the
 reference stream and once on the device stream and compares every output
 exactly: values, dtype and shape.
@@ -22,7 +22,7 @@ from bbme.synthetic import SyntheticClip
 from test_conformance import (EDGE_CASES, PRELOAD_PAIRS, SMALL_FIELDS, assert_same_array, preloaded_outputs,
                               random_frames, shifted_sequence)
 
-CONFIDENCE_FIELDS = ("motion", "cost", "second", "texture")
+CONFIDENCE_FIELDS = ("motion", "cost", "second", "texture", "vertical_texture")
 MAP_ONLY_FIELDS = ("mask", "motion_image")
 NONE = reference.NO_RUNNER_UP
 
@@ -91,7 +91,7 @@ def test_flat_frames_all_ties(engine, level):
     ref = check_confidence(engine, one_stream(frames), block_size=8, search_range=6, scale=1)
     for out in ref:
         # Every candidate ties: motion 0 and a runner-up as good as the winner; no texture.
-        assert not out.motion.any() and not out.texture.any()
+        assert not out.motion.any() and not out.texture.any() and not out.vertical_texture.any()
         assert (out.second == out.cost).all()
 
 
@@ -165,7 +165,7 @@ def test_paper_stream_results_unchanged_by_confidence(engine):
     paper = run_outputs(*engine, frames, confidence=False, **params)
     confident = run_outputs(*engine, frames, **params)
     for p, c in zip(paper, confident):
-        assert p[0].second is None and p[0].texture is None
+        assert p[0].second is None and p[0].texture is None and p[0].vertical_texture is None
         assert c[0].threshold == p[0].threshold
         for name in SMALL_FIELDS + ("motion", "cost") + MAP_ONLY_FIELDS:
             assert_same_array(name, getattr(p[0], name), getattr(c[0], name))
@@ -181,4 +181,5 @@ def test_preloaded_frames(engine):
         assert_same_array("cost", cost, out.cost)
         assert_same_array("second", reference.runner_up(prev, cur, motion, 8, 8), out.second)
         assert_same_array("texture", reference.texture(cur, 8), out.texture)
+        assert_same_array("vertical_texture", reference.vertical_texture(cur, 8), out.vertical_texture)
         assert out.mask is None and out.motion_image is None

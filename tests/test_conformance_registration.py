@@ -20,7 +20,7 @@ from bbme.synthetic import textured_image
 from test_conformance import SMALL_FIELDS, assert_same_array
 
 FIELDS = SMALL_FIELDS + ("motion", "cost", "mask", "motion_image")
-CONFIDENCE_FIELDS = ("second", "texture")
+CONFIDENCE_FIELDS = ("second", "texture", "vertical_texture")
 
 #: shape, block size, search range, scale, vertical range.
 CASES = {

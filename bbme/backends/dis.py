@@ -30,7 +30,7 @@ How a block's motion is made
   candidate at that motion; then the reference's reduction (steps 5 to 8)
   runs on the motion field.
 * For presets with match confidence (steps 4b, 4c), the runner-up cost and
-  the texture are the reference's, around the motion DIS gave: the same
+  the textures are the reference's, around the motion DIS gave: the same
   confidence test then judges DIS's field, and the same host stages follow.
 
 DIS needs processed frames of at least 16 x 16 pixels (its patches are 8
@@ -143,6 +143,7 @@ class DISStream(Stream):
                 second=reference.runner_up(previous, current, motion, g.block_size, g.search_range)
                 if confident else None,
                 texture=reference.texture(current, g.block_size) if confident else None,
+                vertical_texture=reference.vertical_texture(current, g.block_size) if confident else None,
             ))
         return out
 

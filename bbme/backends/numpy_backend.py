@@ -37,6 +37,7 @@ class ReferenceStream(Stream):
             self._second = [reference.runner_up(p, c, m, g.block_size, g.search_range)
                             for p, c, m in zip(searched, self._current, self._motion)]
             self._texture = [reference.texture(c, g.block_size) for c in self._current]
+            self._vertical_texture = [reference.vertical_texture(c, g.block_size) for c in self._current]
 
     def reduce(self):
         self._reduced = [reference.reduce(m, self.geometry.search_range) for m in self._motion]
@@ -52,6 +53,7 @@ class ReferenceStream(Stream):
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
                 second=self._second[b] if self.confidence else None,
                 texture=self._texture[b] if self.confidence else None,
+                vertical_texture=self._vertical_texture[b] if self.confidence else None,
             ))
         return out
 

@@ -29,8 +29,9 @@ How each step is done
   wholly inside the previous frame. The SADs of every offset are kept,
   (offsets, grid_h, grid_w), so the winner is the first least SAD in rank
   order, and a confidence stream's runner-up (step 4b) is the least SAD more
-  than a pixel from the winner, from the same pass. The texture (step 4c) is
-  the block sums of ``|cur[y, x + 1] - cur[y, x]|``, the same way.
+  than a pixel from the winner, from the same pass. The textures (step 4c) are
+  the block sums of ``|cur[y, x + 1] - cur[y, x]|`` and of ``|cur[y + 1, x] - cur[y, x]|``,
+  the same way.
 * Steps 5-8: the reference's :func:`~bbme.reference.reduce`.
 """
 
@@ -142,7 +143,7 @@ class OpenCVSADStream(Stream):
         self._current = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._previous = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._frames = None
-        self._fields = [None] * batch  # per stream (motion, cost, second, texture); the last two None without confidence
+        self._fields = [None] * batch  # per stream (motion, cost, second, texture, vertical texture); the last three None without confidence
         self._reduced = [None] * batch
         self._closed = False
 
@@ -193,12 +194,12 @@ class OpenCVSADStream(Stream):
             best = sads.argmin(axis=0)  # the first least SAD in rank order: the reference's tie-break
             motion = order[best]
             cost = np.take_along_axis(sads, best[None], axis=0)[0]
-            second = texture = None
+            second = texture = vertical = None
             if self.confidence:
                 near = np.abs(order[:, None, None] - motion[None]) <= 1
                 second = np.where(near, _NOT_INSIDE, sads).min(axis=0).astype(np.int32)
-                texture = self._texture(cur)
-            self._fields[k] = (motion.astype(np.int32), cost.astype(np.int32), second, texture)
+                texture, vertical = self._texture(cur), self._vertical_texture(cur)
+            self._fields[k] = (motion.astype(np.int32), cost.astype(np.int32), second, texture, vertical)
 
     def _texture(self, cur: np.ndarray) -> np.ndarray:
         g = self.geometry
@@ -209,6 +210,17 @@ class OpenCVSADStream(Stream):
         diff = self._cv2.absdiff(cur[:rows, 1:], cur[:rows, :-1])
         return block_sums(diff, s, 0, g.grid_width, width=s - 1)
 
+    def _vertical_texture(self, cur: np.ndarray) -> np.ndarray:
+        g = self.geometry
+        s = g.block_size
+        if s == 1:
+            return np.zeros(g.grid_shape, np.int32)
+        rows = g.grid_height * s
+        diff = np.zeros((rows, cur.shape[1]), np.uint8)
+        diff[:rows - 1] = self._cv2.absdiff(cur[1:rows], cur[:rows - 1])
+        diff[s - 1::s] = 0  # the pairs that cross into the next block row
+        return block_sums(diff, s, 0, g.grid_width)
+
     def reduce(self):
         self._check_open()
         self._reduced = [reference.reduce(fields[0], self.geometry.search_range) for fields in self._fields]
@@ -217,13 +229,13 @@ class OpenCVSADStream(Stream):
         self._check_open()
         fields = maps or self.confidence
         out = []
-        for (motion, cost, second, texture), r in zip(self._fields, self._reduced):
+        for (motion, cost, second, texture, vertical), r in zip(self._fields, self._reduced):
             out.append(StepOutputs(
                 histogram=r["histogram"], threshold=r["threshold"], projection=r["projection"],
                 column_top=r["column_top"], column_bottom=r["column_bottom"],
                 motion=motion if fields else None, cost=cost if fields else None,
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
-                second=second, texture=texture,
+                second=second, texture=texture, vertical_texture=vertical,
             ))
         return out
 

@@ -45,7 +45,7 @@ reference would not have considered it (its candidate block
 ``x0 - m .. x0 - m + S - 1`` not wholly inside the previous frame). The
 block's cost is the SAD of its block against that candidate, as the
 reference defines it; then the reference's reduction (steps 5 to 8) runs on
-the motion field. A confidence stream's runner-up and texture (steps 4b and
+the motion field. A confidence stream's runner-up and textures (steps 4b and
 4c) are the reference's functions of this stream's own processed frames and
 motion field.
 """
@@ -225,6 +225,7 @@ class StereoBMStream(Stream):
                 mask=r["mask"] if maps else None, motion_image=r["motion_image"] if maps else None,
                 second=reference.runner_up(prev, cur, motion, g.block_size, g.search_range) if self.confidence else None,
                 texture=reference.texture(cur, g.block_size) if self.confidence else None,
+                vertical_texture=reference.vertical_texture(cur, g.block_size) if self.confidence else None,
             ))
         return out
 

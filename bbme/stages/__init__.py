@@ -1,11 +1,13 @@
 """The detector's host stages: what runs after the device's per-block search, in code every backend shares.
 
 The device returns exact integer maps (motion, cost, runner-up cost,
-texture); these stages turn them into obstacles, identically whichever
+horizontal and vertical texture); these stages turn them into obstacles, identically whichever
 backend computed the maps:
 
 ``confidence``
     which blocks' motion can be trusted (texture, uniqueness, a minimum inside the search range);
+``change``
+    while the camera stands still, the blocks whose match costs far more than the still background's;
 ``egomotion``
     the background's motion field, fitted robustly to the confident blocks;
 ``moving``

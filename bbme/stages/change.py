@@ -18,7 +18,7 @@ from ..params import Geometry
 from .confidence import textured_blocks
 from .robust import median, robust_spread
 
-__all__ = ["STILL_SHARE", "changed_blocks"]
+__all__ = ["STILL_SHARE", "camera_still", "changed_blocks"]
 
 #: The camera stands still when more than this share of the textured blocks matched exactly in place:
 #: the background is most of what the camera sees (the assumption of the robust fit of step 11).
@@ -29,17 +29,27 @@ STILL_MATCH = 1
 MIN_STILL_BLOCKS = 20
 
 
+def camera_still(motion: np.ndarray, texture: np.ndarray, *, geometry: Geometry, min_texture: int) -> bool:
+    """Whether the camera stood still between the two frames compared.
+
+    It did when more than :data:`STILL_SHARE` of the textured blocks
+    (``texture >= min_texture * S * (S - 1)``, confident or not) matched
+    exactly in place, motion 0: the background is most of what the camera
+    sees, and a still background matches where it was. Confident or not: a
+    shaking camera leaves many textured blocks with no good match anywhere,
+    and their winners scatter; counting only the confident blocks would take
+    it for still between its jolts.
+    """
+    textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
+    return bool(np.count_nonzero(textured & (motion == 0)) > STILL_SHARE * np.count_nonzero(textured))
+
+
 def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *, geometry: Geometry,
                    spreads: float, min_texture: int) -> np.ndarray:
     """Blocks that changed while the camera stood still, though the search found them in place.
 
-    The textured blocks (``texture >= min_texture * S * (S - 1)``), confident
-    or not, say whether the camera stood still between the two frames: it
-    did when more than :data:`STILL_SHARE` of them matched exactly in place,
-    motion 0. (A shaking camera leaves many textured blocks with no good
-    match anywhere, and their winners scatter; counting only the confident
-    blocks would take it for still between its jolts.) Then the
-    *candidates* are the textured blocks whose winner lies within
+    Nothing has changed unless the camera stood still (:func:`camera_still`).
+    Then the *candidates* are the textured blocks whose winner lies within
     :data:`STILL_MATCH` pixel of 0 (confident or not again: a changing block
     often fails the uniqueness tests), and a candidate has *changed* when
     both hold:
@@ -68,10 +78,9 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
     -------
     (grid_height, grid_width) bool
     """
-    textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
-    still = np.count_nonzero(textured & (motion == 0)) > STILL_SHARE * np.count_nonzero(textured)
-    if not still:
+    if not camera_still(motion, texture, geometry=geometry, min_texture=min_texture):
         return np.zeros(motion.shape, dtype=bool)
+    textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
     candidates = textured & (np.abs(motion) <= STILL_MATCH)
     costs = cost[candidates].astype(np.float64)
     if costs.size < MIN_STILL_BLOCKS:

@@ -39,8 +39,9 @@ def textured_blocks(texture: np.ndarray, *, geometry: Geometry, min_texture: int
     return texture.astype(np.int64) >= min_texture * pairs
 
 
-def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, texture: np.ndarray, *,
-                     geometry: Geometry, uniqueness: int, distinctness: int, min_texture: int) -> np.ndarray:
+def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, texture: np.ndarray,
+                     vertical_texture: np.ndarray | None = None, *, geometry: Geometry, uniqueness: int,
+                     distinctness: int, min_texture: int, vertical_distinctness: int = 0) -> np.ndarray:
     """Blocks whose match is trustworthy.
 
     A block is confident when all three hold:
@@ -55,7 +56,14 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
       says little where the winner's cost is near 0 (clean images,
       repeating patterns), while a candidate a period away on a repeating
       pattern is worse than the winner by far less than the block's own
-      one-pixel self-difference;
+      one-pixel self-difference; and, with ``vertical_distinctness``, nor
+      within that percent of its vertical texture,
+      ``100 * (second - cost) >= vertical_distinctness * vertical_texture``:
+      a block whose rows slide vertically by a fraction of a pixel (what a
+      registration in whole rows leaves, and what it cannot predict) changes
+      its cost by about that fraction of its vertical texture at every
+      candidate, so a winner by less than that is the slide's doing, not
+      the motion's (a block of horizontal edges, a floor's joints);
     * **a minimum inside the range**: the winner is not at either end of the
       motions the block can search (:func:`searchable_range`), where the
       true minimum may lie beyond: the search range's ends, and at the frame's
@@ -65,8 +73,10 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
     ----------
     motion, cost, second, texture : (grid_height, grid_width) int32
         The device's maps (steps 4, 4b, 4c).
+    vertical_texture : (grid_height, grid_width) int32 or None
+        Step 4c's vertical texture; needed when ``vertical_distinctness > 0``.
     geometry : Geometry
-    uniqueness, distinctness : int
+    uniqueness, distinctness, vertical_distinctness : int
         Percent, >= 0.
     min_texture : int
         Grey levels, >= 0.
@@ -80,6 +90,10 @@ def confident_blocks(motion: np.ndarray, cost: np.ndarray, second: np.ndarray, t
     best, runner_up = cost.astype(np.int64), second.astype(np.int64)
     unique = (100 * runner_up > (100 + uniqueness) * best) \
         & (100 * (runner_up - best) >= distinctness * texture.astype(np.int64))
+    if vertical_distinctness:
+        if vertical_texture is None:
+            raise ValueError("vertical_distinctness > 0 needs vertical_texture, got None")
+        unique &= 100 * (runner_up - best) >= vertical_distinctness * vertical_texture.astype(np.int64)
     lowest, highest = searchable_range(g)
     inside = (motion > lowest[None, :]) & (motion < highest[None, :])
     return textured & unique & inside

@@ -11,7 +11,7 @@ from ..params import Geometry, Params
 from ..presets import Preset
 from ..result import Obstacle, StepOutputs
 from ..steering import Steering
-from .change import changed_blocks
+from .change import camera_still, changed_blocks
 from .confidence import confident_blocks
 from .egomotion import BackgroundModel, fit_background
 from .hysteresis import SteeringFilter
@@ -81,9 +81,13 @@ class HostStages:
             # The paper's steps 5-8 as the device computed them.
             mask, projection, top, bottom = out.mask, out.projection, out.column_top, out.column_bottom
         else:
-            valid = confident_blocks(out.motion, out.cost, out.second, out.texture, geometry=g,
-                                     uniqueness=p.uniqueness, distinctness=p.distinctness,
-                                     min_texture=p.min_texture)
+            # The rows of a still camera's frames do not slide: the vertical test is for a moving one.
+            vertical = p.vertical_distinctness
+            if vertical and camera_still(out.motion, out.texture, geometry=g, min_texture=p.min_texture):
+                vertical = 0
+            valid = confident_blocks(out.motion, out.cost, out.second, out.texture, out.vertical_texture,
+                                     geometry=g, uniqueness=p.uniqueness, distinctness=p.distinctness,
+                                     min_texture=p.min_texture, vertical_distinctness=vertical)
             if p.background == "fit":
                 model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks,
                                        spread_floor=p.spread_floor, max_terms=p.fit_terms)

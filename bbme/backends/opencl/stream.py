@@ -12,7 +12,7 @@ the stream is opened (nothing is allocated per frame):
   row at column ``PAD + x``; :meth:`~OpenCLStream.advance` swaps their roles;
 * ``maps``: the grid maps, (batch, MAPS_PLANES, GRID_H, GRID_W) int32 planes
   motion, cost, mask, motion image and, for a confidence stream, the runner-up
-  cost and the texture (``opencl_common.cl``'s ``MAP_AT``), so that they come
+  cost and the horizontal and vertical texture (``opencl_common.cl``'s ``MAP_AT``), so that they come
   back in one read;
 * ``small``: per stream one int32 record of histogram, threshold, projection,
   column top and bottom (the layout of ``opencl_common.cl``), so that the
@@ -142,9 +142,9 @@ class OpenCLStream(Stream):
     MATCH_SOURCE: ClassVar[str] = ""
     MATCH_KERNEL: ClassVar[str] = ""
     #: Planes of the grid maps: motion, cost, mask, motion image; a confidence stream adds
-    #: the runner-up cost and the texture.
+    #: the runner-up cost and the horizontal and vertical texture.
     PLANES: ClassVar[tuple[str, ...]] = ("motion", "cost", "mask", "motion_image")
-    CONFIDENCE_PLANES: ClassVar[tuple[str, ...]] = ("second", "texture")
+    CONFIDENCE_PLANES: ClassVar[tuple[str, ...]] = ("second", "texture", "vertical_texture")
     #: 64-bit search keys for confidence streams: None where 32 bits cannot hold every key
     #: (:func:`key_format`); True forces them (to test that path on small geometries).
     WIDE_KEYS: ClassVar[bool | None] = None
@@ -435,6 +435,7 @@ class OpenCLStream(Stream):
             if self.confidence:
                 out.second = planes["second"].copy()
                 out.texture = planes["texture"].copy()
+                out.vertical_texture = planes["vertical_texture"].copy()
             outputs.append(out)
         return outputs
 

@@ -25,7 +25,7 @@ from .registration import Registration
 from .transfer import CudaTransfers
 
 # Planes of the maps array, as the kernels write them; a confidence stream has the last two too.
-MOTION, COST, MASK, IMAGE, SECOND, TEXTURE = range(6)
+MOTION, COST, MASK, IMAGE, SECOND, TEXTURE, VERTICAL_TEXTURE = range(7)
 
 
 class WarpStream(Stream):
@@ -36,7 +36,7 @@ class WarpStream(Stream):
         frames      (batch, H, W, C) uint8        the uploaded input frames
         proc[0..1]  (batch, PH, PW) uint8         processed frames; ``advance`` swaps their roles
         maps        (batch, P, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image, and
-                                                  for a confidence stream (P = 6) runner-up and texture
+                                                  for a confidence stream (P = 7) runner-up, texture, vertical texture
         summary     (batch, L) int32              threshold, projection, column extents, histogram
 
     A confidence stream (``docs/ALGORITHM.md`` steps 4b and 4c) runs the
@@ -83,7 +83,7 @@ class WarpStream(Stream):
         self._proc = [self._device_array(f"proc{i}", (batch, g.proc_height, g.proc_width), wp.uint8)
                       for i in range(2)]
         self._cur = 0  # index in _proc of the current frame; the other is the previous one
-        maps_shape = (batch, 6 if self.confidence else 4, g.grid_height, g.grid_width)
+        maps_shape = (batch, 7 if self.confidence else 4, g.grid_height, g.grid_width)
         self._maps = self._device_array("maps", maps_shape, wp.int32)
         self._summary = self._device_array("summary", (batch, summary_len), wp.int32)
 
@@ -315,7 +315,7 @@ class WarpStream(Stream):
 
     def download(self, maps: bool) -> list[StepOutputs]:
         """Wait for the device; return the small results, and the maps when ``maps`` is true
-        (motion, cost, runner-up and texture always for a confidence stream)."""
+        (motion, cost, runner-up and both textures always for a confidence stream)."""
         self._check_open()
         if not self.is_cuda:
             return self._outputs(self._summary_view, self._maps_view, maps)
@@ -354,6 +354,7 @@ class WarpStream(Stream):
             if self.confidence:
                 out.second = planes[SECOND].copy()
                 out.texture = planes[TEXTURE].copy()
+                out.vertical_texture = planes[VERTICAL_TEXTURE].copy()
             outputs.append(out)
         return outputs
 
