@@ -117,8 +117,8 @@ def pieces(detector: bbme.Detector, frame: np.ndarray, stage_times: dict) -> tup
 #: The functions of ``bbme.stages.frame`` that each host stage calls, timed in place (step numbers of
 #: docs/ALGORITHM.md); what the stages do between them (the projection, the column extents) is in
 #: ``stages`` only.
-STAGE_FUNCTIONS = {"confident_blocks": "confidence", "fit_background": "fit", "moving_blocks": "moving",
-                   "changed_blocks": "changed", "moving_regions": "obstacles"}
+STAGE_FUNCTIONS = {"camera_still": "confidence", "confident_blocks": "confidence", "fit_background": "fit",
+                   "moving_blocks": "moving", "changed_blocks": "changed", "moving_regions": "obstacles"}
 
 
 @contextlib.contextmanager

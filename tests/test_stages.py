@@ -11,9 +11,10 @@ import bbme
 from bbme import reference
 from bbme.params import Params
 from bbme.presets import PRESETS, Preset, resolve_preset
-from bbme.result import Obstacle
-from bbme.stages.change import changed_blocks
+from bbme.result import Obstacle, StepOutputs
+from bbme.stages.change import camera_still, changed_blocks
 from bbme.stages.confidence import confident_blocks, searchable_range
+from bbme.stages.frame import HostStages
 from bbme.stages.egomotion import fit_background
 from bbme.stages.growth import theil_sen
 from bbme.stages.hysteresis import SteeringFilter
@@ -39,9 +40,10 @@ def test_searchable_range_is_cut_at_the_frame_edges():
     assert (lowest[5], highest[5]) == (-6, 6)
 
 
-def confidence(motion, cost, second, texture, **options):
+def confidence(motion, cost, second, texture, vertical_texture=0, **options):
     settings = {"uniqueness": 15, "distinctness": 50, "min_texture": 2, **options}
-    return confident_blocks(grid(motion), grid(cost), grid(second), grid(texture), geometry=GEOMETRY, **settings)
+    return confident_blocks(grid(motion), grid(cost), grid(second), grid(texture), grid(vertical_texture),
+                            geometry=GEOMETRY, **settings)
 
 
 def test_each_confidence_test_rejects_its_own_case():
@@ -58,6 +60,41 @@ def test_each_confidence_test_rejects_its_own_case():
     assert not at_end.any()
     edge = confidence(**dict(good, motion=0))
     assert not edge[:, 0].any() and not edge[:, -1].any() and edge[:, 1:-1].all()
+
+
+def test_a_winner_that_a_vertical_slide_could_give_is_not_trusted():
+    pairs = 8 * 7
+    good = dict(motion=1, cost=100, second=1000, texture=10 * pairs, vertical_distinctness=50)
+    # The runner-up is worse by 900: half a row's slide of a block of vertical texture 1800 costs as much.
+    assert confidence(**good, vertical_texture=1800)[:, 1:-1].all()
+    assert not confidence(**good, vertical_texture=1801).any(), "a block of horizontal edges"
+    assert confidence(**dict(good, vertical_distinctness=0), vertical_texture=10**6)[:, 1:-1].all()
+    with pytest.raises(ValueError, match="vertical_texture"):
+        confident_blocks(grid(1), grid(100), grid(1000), grid(10 * pairs), None, geometry=GEOMETRY,
+                         uniqueness=15, distinctness=50, min_texture=2, vertical_distinctness=50)
+
+
+def test_the_vertical_test_is_left_out_while_the_camera_stands_still():
+    g = FIT_GEOMETRY
+    motion = np.zeros(g.grid_shape, np.int32)
+    cost, second = np.full(g.grid_shape, 100, np.int32), np.full(g.grid_shape, 2000, np.int32)
+    texture, vertical = np.full(g.grid_shape, 2000, np.int32), np.full(g.grid_shape, 1000, np.int32)
+    vertical[5, 5:10] = 5000  # a floor's joint: horizontal edges, a runner-up within half a row's slide
+    stages = HostStages(PRESETS["default"], Params(), g, streams=1, fps=None, path_width=0.3, margin=0.0)
+
+    def valid(motion):
+        out = StepOutputs(histogram=np.zeros(g.bins, np.int32), threshold=0,
+                          projection=np.zeros(g.grid_width, np.int32),
+                          column_top=np.zeros(g.grid_width, np.int32), column_bottom=np.zeros(g.grid_width, np.int32),
+                          motion=motion, cost=cost, second=second, texture=texture, vertical_texture=vertical)
+        return stages(out, 0).valid
+
+    assert camera_still(motion, texture, geometry=g, min_texture=2)
+    assert valid(motion)[5, 5:10].all()       # a still camera's rows do not slide
+    panned = motion + 4
+    assert not camera_still(panned, texture, geometry=g, min_texture=2)
+    moving = valid(panned)
+    assert not moving[5, 5:10].any() and moving[10:20, 10:20].all()
 
 
 def test_no_runner_up_counts_as_unique():

@@ -40,6 +40,7 @@ _DEFAULT = PRESETS["default"]
 #: The default preset's stages added one at a time, each a preset of its own (``docs/QUALITY.md``).
 STAGES = {
     "+confidence": replace(PRESETS["paper"], name="+confidence", confidence=True,
+                           vertical_distinctness=_DEFAULT.vertical_distinctness,
                            description="the paper's rule over the confident blocks only"),
     "+egomotion": replace(_DEFAULT, name="+egomotion", obstacles="columns", tracking=False, hold=1,
                           description="vertical registration, confidence, the ego-motion fit, moving blocks "
