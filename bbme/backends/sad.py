@@ -143,7 +143,8 @@ class OpenCVSADStream(Stream):
         self._current = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._previous = [np.empty((g.proc_height, g.proc_width), np.uint8) for _ in range(batch)]
         self._frames = None
-        self._fields = [None] * batch  # per stream (motion, cost, second, texture, vertical texture); the last three None without confidence
+        # Per stream (motion, cost, second, texture, vertical texture); the last three None without confidence.
+        self._fields = [None] * batch
         self._reduced = [None] * batch
         self._closed = False
 

@@ -12,8 +12,8 @@ the stream is opened (nothing is allocated per frame):
   row at column ``PAD + x``; :meth:`~OpenCLStream.advance` swaps their roles;
 * ``maps``: the grid maps, (batch, MAPS_PLANES, GRID_H, GRID_W) int32 planes
   motion, cost, mask, motion image and, for a confidence stream, the runner-up
-  cost and the horizontal and vertical texture (``opencl_common.cl``'s ``MAP_AT``), so that they come
-  back in one read;
+  cost and the horizontal and vertical texture (``opencl_common.cl``'s
+  ``MAP_AT``), so that they come back in one read;
 * ``small``: per stream one int32 record of histogram, threshold, projection,
   column top and bottom (the layout of ``opencl_common.cl``), so that the
   results that always come back come back in one read.

@@ -24,7 +24,7 @@ from .device_lock import device_lock
 from .registration import Registration
 from .transfer import CudaTransfers
 
-# Planes of the maps array, as the kernels write them; a confidence stream has the last two too.
+# Planes of the maps array, as the kernels write them; a confidence stream has the last three too.
 MOTION, COST, MASK, IMAGE, SECOND, TEXTURE, VERTICAL_TEXTURE = range(7)
 
 
@@ -36,7 +36,8 @@ class WarpStream(Stream):
         frames      (batch, H, W, C) uint8        the uploaded input frames
         proc[0..1]  (batch, PH, PW) uint8         processed frames; ``advance`` swaps their roles
         maps        (batch, P, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image, and
-                                                  for a confidence stream (P = 7) runner-up, texture, vertical texture
+                                                  for a confidence stream (P = 7) runner-up and the
+                                                  horizontal and vertical texture
         summary     (batch, L) int32              threshold, projection, column extents, histogram
 
     A confidence stream (``docs/ALGORITHM.md`` steps 4b and 4c) runs the
