@@ -497,9 +497,10 @@ def test_confidence_stream_reads_its_maps_in_one_copy(monkeypatch, variant, maps
     stream.match()
     stream.reduce()
     outputs = stream.download(maps)
-    # The small results, then all six planes of both streams in one read.
-    assert len(reads) == 2 and reads[1] == 4 * 2 * 6 * geometry.grid_height * geometry.grid_width
-    assert all(o.second is not None and o.texture is not None and o.motion is not None for o in outputs)
+    # The small results, then all seven planes of both streams in one read.
+    assert len(reads) == 2 and reads[1] == 4 * 2 * 7 * geometry.grid_height * geometry.grid_width
+    assert all(o.second is not None and o.texture is not None and o.vertical_texture is not None
+               and o.motion is not None for o in outputs)
     assert all((o.mask is not None) == maps for o in outputs)
     reads.clear()
     paper.upload(frames[1])
