@@ -452,7 +452,7 @@ def test_confidence_code_is_compiled_for_confidence_streams_only(variant):
     confident = backend.open_stream(geometry, variant=variant, confidence=True)
     assert "CONFIDENCE" not in paper.geometry_defines() and paper.geometry_defines()["MAPS_PLANES"] == 4
     defines = confident.geometry_defines()
-    assert defines["CONFIDENCE"] == 1 and defines["MAPS_PLANES"] == 6
+    assert defines["CONFIDENCE"] == 1 and defines["MAPS_PLANES"] == 7
     assert (defines["RANK_BITS"], bool(defines["WIDE_KEYS"])) == stream_module.key_format(8, 6) == (4, False)
     # The paper stream has no texture launch; the confidence stream one per processed buffer.
     assert paper._texture == [] and len(confident._texture) == 2
@@ -622,10 +622,10 @@ def test_confidence_memory_scales_with_the_batch_and_processing_allocates_nothin
     three = backend.open_stream(geometry, variant=variant, batch=3, confidence=True)
     paper = backend.open_stream(geometry, variant=variant, batch=1)
     start = one.memory()
-    # Two more int32 planes per block than a paper stream, on the device and in the host mirror.
+    # Three more int32 planes per block than a paper stream, on the device and in the host mirror.
     grid = geometry.grid_height * geometry.grid_width
-    assert start["device"] - paper.memory()["device"] == 2 * 4 * grid
-    assert start["host"] - paper.memory()["host"] == 2 * 4 * grid
+    assert start["device"] - paper.memory()["device"] == 3 * 4 * grid
+    assert start["host"] - paper.memory()["host"] == 3 * 4 * grid
 
     def forbidden(*args, **kwargs):
         raise AssertionError("built or allocated while processing frames")

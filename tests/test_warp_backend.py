@@ -650,7 +650,7 @@ def test_confidence_kernels_load_for_confidence_streams_only(variant):
     paper_modules = {module for module, _ in paper._kernel_modules()}
     confident_modules = {module for module, _ in confident._kernel_modules()}
     assert not paper_modules & confidence_modules
-    assert paper._maps.shape[1] == 4 and confident._maps.shape[1] == 6
+    assert paper._maps.shape[1] == 4 and confident._maps.shape[1] == 7
     if variant == "split":
         # The bands run copies of their own: the confidence stream's have the texture and the runner-up search.
         assert all(k.texture is None for k in paper._band_kernels)
@@ -665,7 +665,7 @@ def test_confidence_kernels_load_for_confidence_streams_only(variant):
             # A kernel of its own, compiled with the confidence code.
             assert getattr(confident, search) is not getattr(paper, search)
     grid = g.grid_height * g.grid_width
-    assert confident.memory()["device"] - paper.memory()["device"] == 2 * 4 * grid
+    assert confident.memory()["device"] - paper.memory()["device"] == 3 * 4 * grid
     paper.close()
     confident.close()
 
@@ -679,7 +679,7 @@ def test_texture_kernel_in_bands_covers_every_block_row():
     proc = rng.integers(0, 256, (2, 23, 61), dtype=np.uint8)
     block_size = 3
     gh, gw = 23 // block_size, 61 // block_size
-    maps = wp.zeros((2, 6, gh, gw), dtype=wp.int32, device="cpu")
+    maps = wp.zeros((2, 7, gh, gw), dtype=wp.int32, device="cpu")
     proc_array = wp.array(proc, dtype=wp.uint8, device="cpu")
     for first, end in ((0, 3), (3, 4), (4, gh)):
         wp.launch(warp_common.texture, dim=(2, end - first, 1), inputs=[first, proc_array, maps, block_size, 1],
@@ -687,3 +687,4 @@ def test_texture_kernel_in_bands_covers_every_block_row():
     wp.synchronize_device("cpu")
     for b in range(2):
         assert np.array_equal(maps.numpy()[b, 5], reference.texture(proc[b], block_size))
+        assert np.array_equal(maps.numpy()[b, 6], reference.vertical_texture(proc[b], block_size))
