@@ -38,8 +38,8 @@
 
 /* The grid maps of every stream in one buffer, so that they come back in one read: per stream
  * MAPS_PLANES planes of GRID_SIZE int32 (motion, cost, mask, motion image, then for a
- * confidence stream the runner-up cost and the horizontal and vertical texture); MAP_AT(b, plane, i) indexes block i
- * (by * GRID_W + bx) of plane `plane` of stream b. */
+ * confidence stream the runner-up cost and the horizontal and vertical texture);
+ * MAP_AT(b, plane, i) indexes block i (by * GRID_W + bx) of plane `plane` of stream b. */
 #define PLANE_MOTION 0
 #define PLANE_COST 1
 #define PLANE_MASK 2
