@@ -243,11 +243,7 @@ def texture(cur: np.ndarray, block_size: int) -> np.ndarray:
         ``sum |cur[y, x + 1] - cur[y, x]|`` over the block's ``S`` rows and
         its ``S - 1`` pairs of horizontally adjacent pixels (0 when S = 1).
     """
-    s = block_size
-    height, width = cur.shape
-    gh, gw = height // s, width // s
-    blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
-    return np.abs(np.diff(blocks, axis=3)).sum(axis=(1, 3)).astype(np.int32)
+    return _self_difference(cur, block_size, axis=3)
 
 
 def vertical_texture(cur: np.ndarray, block_size: int) -> np.ndarray:
@@ -266,11 +262,17 @@ def vertical_texture(cur: np.ndarray, block_size: int) -> np.ndarray:
         ``sum |cur[y + 1, x] - cur[y, x]|`` over the block's ``S`` columns and
         its ``S - 1`` pairs of vertically adjacent pixels (0 when S = 1).
     """
+    return _self_difference(cur, block_size, axis=1)
+
+
+def _self_difference(cur: np.ndarray, block_size: int, *, axis: int) -> np.ndarray:
+    """Per block, the sum of ``|difference|`` of neighbouring pixels within the block along ``axis``
+    of the (block row, row in block, block column, column in block) view: 3 across, 1 down."""
     s = block_size
     height, width = cur.shape
     gh, gw = height // s, width // s
     blocks = cur[: gh * s, : gw * s].astype(np.int32).reshape(gh, s, gw, s)
-    return np.abs(np.diff(blocks, axis=1)).sum(axis=(1, 3)).astype(np.int32)
+    return np.abs(np.diff(blocks, axis=axis)).sum(axis=(1, 3)).astype(np.int32)
 
 
 def magnitude_image(magnitude: np.ndarray, search_range: int) -> np.ndarray:

@@ -45,7 +45,7 @@ def camera_still(motion: np.ndarray, texture: np.ndarray, *, geometry: Geometry,
 
 
 def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *, geometry: Geometry,
-                   spreads: float, min_texture: int) -> np.ndarray:
+                   spreads: float, min_texture: int, still: bool | None = None) -> np.ndarray:
     """Blocks that changed while the camera stood still, though the search found them in place.
 
     Nothing has changed unless the camera stood still (:func:`camera_still`).
@@ -73,12 +73,17 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
         Robust standard deviations above the median cost.
     min_texture : int
         Grey levels per pixel pair (step 10's texture test).
+    still : bool or None
+        :func:`camera_still` of these maps where the caller has it already;
+        ``None``: decided here.
 
     Returns
     -------
     (grid_height, grid_width) bool
     """
-    if not camera_still(motion, texture, geometry=geometry, min_texture=min_texture):
+    if still is None:
+        still = camera_still(motion, texture, geometry=geometry, min_texture=min_texture)
+    if not still:
         return np.zeros(motion.shape, dtype=bool)
     textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
     candidates = textured & (np.abs(motion) <= STILL_MATCH)

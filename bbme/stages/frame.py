@@ -81,13 +81,14 @@ class HostStages:
             # The paper's steps 5-8 as the device computed them.
             mask, projection, top, bottom = out.mask, out.projection, out.column_top, out.column_bottom
         else:
+            still = None
+            if p.vertical_distinctness or p.change_spreads is not None:
+                still = camera_still(out.motion, out.texture, geometry=g, min_texture=p.min_texture)
             # The rows of a still camera's frames do not slide: the vertical test is for a moving one.
-            vertical = p.vertical_distinctness
-            if vertical and camera_still(out.motion, out.texture, geometry=g, min_texture=p.min_texture):
-                vertical = 0
             valid = confident_blocks(out.motion, out.cost, out.second, out.texture, out.vertical_texture,
                                      geometry=g, uniqueness=p.uniqueness, distinctness=p.distinctness,
-                                     min_texture=p.min_texture, vertical_distinctness=vertical)
+                                     min_texture=p.min_texture,
+                                     vertical_distinctness=0 if still else p.vertical_distinctness)
             if p.background == "fit":
                 model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks,
                                        spread_floor=p.spread_floor, max_terms=p.fit_terms)
@@ -95,7 +96,7 @@ class HostStages:
                                      min_residual=p.min_residual, max_vertical=p.max_vertical)
                 if p.change_spreads is not None:
                     mask |= changed_blocks(out.motion, out.cost, out.texture, geometry=g,
-                                           spreads=p.change_spreads, min_texture=p.min_texture)
+                                           spreads=p.change_spreads, min_texture=p.min_texture, still=still)
             else:
                 magnitude = np.abs(out.motion)
                 peak = reference.peak_threshold(reference.histogram(magnitude[valid], g.search_range))
