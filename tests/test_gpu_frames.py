@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import bbme
+from bbme.backends import get_backend
 from bbme.synthetic import SyntheticClip
 
 from conftest import kernel_engines
@@ -112,7 +113,7 @@ def run(backend, variant, frames, *, submit=False, make=None, pitched=False, **p
 @pytest.mark.parametrize("preset", ["paper", "default"])
 def test_cuda_frames_equal_host_frames(cuda_engine, producer, pitched, preset, clip):
     backend, variant = cuda_engine
-    make = Producer(producer, bbme.backends.get_backend(backend).device.ordinal)
+    make = Producer(producer, get_backend(backend).device.ordinal)
     expected = run("numpy", None, clip, preset=preset)
     for submit in (False, True):
         got = run(backend, variant, clip, make=make, pitched=pitched, submit=submit, preset=preset)
@@ -123,7 +124,7 @@ def test_cuda_frames_equal_host_frames(cuda_engine, producer, pitched, preset, c
 @pytest.mark.parametrize("producer", PRODUCERS)
 def test_cuda_grey_and_batches(cuda_engine, producer, clip):
     backend, variant = cuda_engine
-    make = Producer(producer, bbme.backends.get_backend(backend).device.ordinal)
+    make = Producer(producer, get_backend(backend).device.ordinal)
     grey = [np.ascontiguousarray(f[..., 1]) for f in clip]
     for e, g in zip(run("numpy", None, grey), run(backend, variant, grey, make=make)):
         assert_same_result(e, g)
@@ -153,7 +154,7 @@ def test_producer_reuses_its_buffer(cuda_engine, clip):
     if not torch.cuda.is_available():
         pytest.skip("this PyTorch build has no CUDA")
     backend, variant = cuda_engine
-    device = torch.device("cuda", bbme.backends.get_backend(backend).device.ordinal)
+    device = torch.device("cuda", get_backend(backend).device.ordinal)
     stream = torch.cuda.Stream(device)
     buffer = torch.empty(clip[0].shape, dtype=torch.uint8, device=device)
     detector = bbme.Detector(backend=backend, variant=variant, **PARAMS)
@@ -195,7 +196,7 @@ def test_following_warps_current_stream(cuda_engine, clip):
     import warp as wp
 
     backend, variant = cuda_engine
-    device = bbme.backends.get_backend(backend).device
+    device = get_backend(backend).device
     detector = bbme.Detector(backend=backend, variant=variant, **PARAMS)
     streams = [wp.Stream(device), wp.Stream(device)]
     got = []

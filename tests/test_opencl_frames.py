@@ -128,6 +128,28 @@ def test_host_copy_of_pyopencl_frames(clip):
     assert np.array_equal(frames_to_host(frames.batched()), clip[1][None])
 
 
+def test_stream_reads_an_array_of_another_context_through_the_host(opencl_engine, clip):
+    # What the CPU stream of a fallback from an OpenCL GPU meets: frames of the failed device's context.
+    import pyopencl as cl
+
+    from bbme.params import Params
+
+    backend, variant = opencl_engine
+    other = cl.CommandQueue(cl.Context([get_backend(backend).device]))
+    geometry = Params(**PARAMS).geometry(clip[0].shape)
+    outputs = {}
+    for given in ("host", "other context"):
+        stream = get_backend(backend).open_stream(geometry, variant=variant, batch=1)
+        try:
+            frames = [f[None] if given == "host" else as_frames(to_device(other, f)).batched() for f in clip[:2]]
+            assert stream.run(frames[0]) is None
+            outputs[given] = stream.run(frames[1])[0]
+        finally:
+            stream.close()
+    assert np.array_equal(outputs["host"].motion, outputs["other context"].motion)
+    assert np.array_equal(outputs["host"].cost, outputs["other context"].cost)
+
+
 def test_pyopencl_frames_fall_back_to_the_cpu(opencl_engine, clip, monkeypatch):
     from test_fallback import inject
 
@@ -138,7 +160,7 @@ def test_pyopencl_frames_fall_back_to_the_cpu(opencl_engine, clip, monkeypatch):
     detector = bbme.Detector(backend=backend, variant=variant, fallback="cpu", **PARAMS)
     with pytest.warns(RuntimeWarning, match="failed on frame 2: .*continuing on"):
         got = [detector.process(to_device(queue, f)) for f in clip][1:]
-    assert get_backend(detector.backend).family != "opencl"
+    assert get_backend(detector.backend).kind == "cpu"
     for e, g in zip(expected, got):
         assert e.frame_index == g.frame_index and e.obstacles == g.obstacles
         assert np.array_equal(e.motion, g.motion) and np.array_equal(e.cost, g.cost)

@@ -339,9 +339,13 @@ class OpenCLStream(Stream):
         self._pending_upload = frames  # the host array must outlive the asynchronous copy
 
     def upload_frames(self, frames: Frames) -> None:
-        """Host frames through :meth:`upload`; a pyopencl array copied on the device (:func:`copy_array`)."""
+        """Host frames through :meth:`upload`; a pyopencl array copied on the device (:func:`copy_array`).
+
+        An array of another context (met only as the CPU stream of a fallback
+        from an OpenCL GPU) goes through the host like any device frame.
+        """
         self._check_open()
-        if frames.location != "opencl":
+        if frames.location != "opencl" or frames.source.context.int_ptr != self.queue.context.int_ptr:
             super().upload_frames(frames)
             return
         expected = (self.batch,) + self.geometry.frame_shape
