@@ -141,7 +141,8 @@ def test_opencl_registration_launches(name):
         # The cpu variant reads the previous rows at the shift: no moved copy, and on a CPU device the
         # rows' preprocessing, texture and sums in one launch.
         assert cpu.registration.registered is None and "register_rows" not in names["cpu"]
-        assert {"vertical_shift", "frame_rows_cpu"} <= names["cpu"]
+        assert "vertical_shift" in names["cpu"]
+        assert ("frame_rows_cpu" in names["cpu"]) == (not cpu.is_gpu)  # a GPU runs the steps separately
         assert tiled.registration.registered is not None
         assert {"row_sums", "vertical_shift", "register_rows"} <= names["tiled"]
         assert plain.registration is None and not names["plain"] & {"row_sums", "vertical_shift", "register_rows"}

@@ -87,6 +87,11 @@ def same(a: bbme.Result, b: bbme.Result) -> bool:
                     for f in ("motion", "cost", "mask", "histogram", "projection", "column_top", "column_bottom")))
 
 
+#: The cases below name Warp's CPU backend (a GPU machine's Warp may lack its CPU compiler).
+needs_warp_cpu = pytest.mark.skipif("warp:cpu" not in bbme.backends(), reason="needs the warp:cpu backend: "
+                                    f"{bbme.unavailable().get('warp:cpu', 'not listed')}")
+
+
 @pytest.fixture(scope="module")
 def clip():
     return list(SyntheticClip(FRAMES, height=72, width=96, seed=2, pan=3))
@@ -132,6 +137,7 @@ def test_without_fallback_a_clear_error_then_reset(engine, fault, clip, monkeypa
     assert detector.process(clip[1]).backend == name
 
 
+@needs_warp_cpu
 def test_fault_on_the_first_frame_and_at_open(clip, monkeypatch):
     reference = results_of(bbme.Detector(backend="numpy", **PARAMS), clip)
     inject(monkeypatch, "warp:cpu", "upload", frame=0)
@@ -150,6 +156,7 @@ def test_fault_on_the_first_frame_and_at_open(clip, monkeypatch):
         bbme.Detector(backend="warp:cpu", **PARAMS).process(clip[0])
 
 
+@needs_warp_cpu
 def test_batch_detector_falls_back_too(monkeypatch):
     clips = [SyntheticClip(5, height=72, width=96, seed=s) for s in (1, 2)]
     frames = np.stack([np.stack(list(c)) for c in clips], axis=1)
@@ -162,6 +169,7 @@ def test_batch_detector_falls_back_too(monkeypatch):
     assert all(same(e, g) for es, gs in zip(expected, got) for e, g in zip(es, gs))
 
 
+@needs_warp_cpu
 def test_bad_input_is_not_a_device_fault(clip):
     detector = bbme.Detector(backend="warp:cpu", fallback="cpu", **PARAMS)
     detector.process(clip[0])
@@ -187,6 +195,7 @@ def test_fallback_choice_and_validation():
         bbme.Detector(backend="numpy", fallback=True)
 
 
+@needs_warp_cpu
 def test_command_line_fallback(tmp_path, monkeypatch, capsys):
     from bbme.cli import main
     from bbme.video import VideoFileWriter

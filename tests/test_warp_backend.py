@@ -367,6 +367,19 @@ def test_graph_composes_the_search_it_captures():
     assert all("match" not in vars(load_object(path)) for name, path in WarpBackend.VARIANTS.items() if name != "graph")
 
 
+def test_graph_forwards_every_step_its_search_writes_for_itself():
+    # A step the search stream overrides and the graph stream does not would run Stream's default on
+    # the graph: device frames through the host, no pinned staging, no overlapped submit.
+    from bbme.backends.base import Stream
+    from bbme.backends.warp.graph import GraphStream
+    from bbme.backends.warp.stream import WarpStream
+
+    overridden = {name for name, value in vars(WarpStream).items()
+                  if name in vars(Stream) and not name.startswith("_")}
+    assert {"upload_frames", "input_buffer", "submit", "collect"} <= overridden
+    assert overridden - set(vars(GraphStream)) == set()
+
+
 @needs_cpu
 def test_graph_replay_leaves_match_and_reduce_nothing_to_launch(monkeypatch):
     g = geometry((32, 48), block_size=8, search_range=4, scale=1)

@@ -16,6 +16,8 @@ device by :attr:`GraphStream.SEARCH`, which the graph stream holds
 frames and downloads the results, and its
 :meth:`~bbme.backends.warp.stream.WarpStream.capture_frame` gives the graphs;
 the graph stream only decides, per step, whether to replay or to launch.
+Everything else, device frames, the pinned staging buffer and the
+overlapped ``submit``/``collect`` of CUDA included, is the search stream's.
 """
 
 from __future__ import annotations
@@ -94,6 +96,29 @@ class GraphStream(Stream):
 
     def upload(self, frames) -> None:
         self.search.upload(frames)
+
+    def upload_frames(self, frames) -> None:
+        self.search.upload_frames(frames)  # CUDA frames are copied on the device, not through the host
+
+    def input_buffer(self):
+        return self.search.input_buffer()  # the pinned staging buffer on CUDA
+
+    def submit(self, frames, *, maps: bool = True) -> None:
+        """On CUDA, as the search stream's: the frame's upload overlaps the previous frame's replay."""
+        if not self.search.is_cuda:
+            super().submit(frames, maps=maps)
+            return
+        self.upload(frames)
+        self.preprocess()
+        self._queue_search(lambda: self.search.start_download(maps))
+
+    def collect(self):
+        if not self.search.is_cuda:
+            return super().collect()
+        if not self._pending:
+            raise RuntimeError("collect() without a frame submitted and not yet collected")
+        ticket = self._pending.popleft()
+        return None if ticket is None else self.search.finish_download(ticket)
 
     def preload(self, frame_sets) -> None:
         self.search.preload(frame_sets)

@@ -320,13 +320,15 @@ class WarpStream(Stream):
         self._check_open()
         if not self.is_cuda:
             return self._outputs(self._summary_view, self._maps_view, maps)
-        return self._finish_download(self._start_download(maps))
+        return self.finish_download(self.start_download(maps))
 
-    def _start_download(self, maps: bool) -> tuple[int, bool]:
+    def start_download(self, maps: bool) -> tuple[int, bool]:
+        """On CUDA, queue the copy of this frame's results; the ticket :meth:`finish_download` waits on."""
         slot = self._transfers.start_download(self._summary, self._maps, with_maps=maps or self.confidence)
         return slot, maps
 
-    def _finish_download(self, ticket: tuple[int, bool]) -> list[StepOutputs]:
+    def finish_download(self, ticket: tuple[int, bool]) -> list[StepOutputs]:
+        """Wait for the copy of :meth:`start_download`'s ticket; the outputs it holds."""
         slot, maps = ticket
         return self._outputs(*self._transfers.finish_download(slot), maps)
 
@@ -369,7 +371,7 @@ class WarpStream(Stream):
         self._check_open()
         self.upload(frames)  # Frames of any kind go on to upload_frames
         self.preprocess()
-        self._queue_search(lambda: self._start_download(maps))
+        self._queue_search(lambda: self.start_download(maps))
 
     def collect(self) -> list[StepOutputs] | None:
         if not self.is_cuda:
@@ -378,7 +380,7 @@ class WarpStream(Stream):
         if not self._pending:
             raise RuntimeError("collect() without a frame submitted and not yet collected")
         ticket = self._pending.popleft()
-        return None if ticket is None else self._finish_download(ticket)
+        return None if ticket is None else self.finish_download(ticket)
 
     def advance(self) -> None:
         """Swap the roles of the two processed-frame buffers (no copy)."""
