@@ -183,6 +183,9 @@ def test_tables_and_json_are_well_formed(tiny_report, tmp_path):
     for key in ("python", "numpy", "opencv", "warp", "pyopencl", "pocl"):
         assert key in data["versions"]
     assert data["versions"]["numpy"] == np.__version__
+    # A run's JSON tabulates again exactly as the run did.
+    again = benchmark.Report.from_dict(data)
+    assert benchmark.format_report(again, markdown=True) == text and again.as_dict() == data
     assert len(data["measurements"]) == len(tiny_report.measurements)
     assert all(m["memory_constant"] and "memory_per_stream" in m and m["runs"] == 2 for m in data["measurements"])
     assert data["configs"]["paper"]["width"] == TINY.width and data["settings"]["repeats"] == 2

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import statistics
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 from .. import __version__
 from .timing import Timing
@@ -194,6 +194,29 @@ class Report:
             "steps": [asdict(s) | {"costliest": s.costliest} for s in self.steps],
             "targets": self.targets(), "notes": self.notes, "errors": self.errors,
         }
+
+    @classmethod
+    def from_dict(cls, record: dict) -> "Report":
+        """The report that :meth:`as_dict` wrote (a run's ``--json``), to tabulate again.
+
+        What ``as_dict`` derives (targets, ratios kept, per-stream memory) is computed
+        again from the rows; configurations that ``bench/specs`` no longer names lose
+        only their copy bounds.
+        """
+        from .specs import configs as named_configs
+
+        def build(kind, entry):
+            return kind(**{f.name: entry[f.name] for f in fields(kind) if f.name in entry})
+
+        known = named_configs()
+        return cls(
+            **{name: record[name] for name in ("started", "command", "quick", "settings", "machine", "versions",
+                                               "unavailable", "configs", "notes", "errors", "copy_bandwidth",
+                                               "elapsed_s")},
+            measurements=[build(Measurement, m) for m in record["measurements"]],
+            steps=[build(StepTiming, s) for s in record["steps"]],
+            config_objects={name: known[name] for name in record["configs"] if name in known},
+        )
 
     def write_json(self, path: str) -> None:
         with open(path, "w") as f:
