@@ -182,13 +182,14 @@ def chromium():
 
 def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
     clip = tmp_path / "walk.avi"
-    # 60 frames at 12 fps: a run of 5 s with --realtime, time for the page to load, show frames, switch to the
-    # panels and show those, also on a slow, busy machine.
+    # 96 frames at 12 fps: a run of 8 s with --realtime, time for the page to load, show frames, switch to the
+    # panels and show those, also on a slow, busy machine; the decision changes at 1.6, 3.5 and 5.7 s, so a
+    # page that loads late still sees one change.
     with VideoFileWriter(clip, 12) as writer:
-        for frame in SyntheticClip(60, height=240, width=320, seed=7):
+        for frame in SyntheticClip(96, height=240, width=320, seed=7):
             writer.write(frame)
     js = tmp_path / "frames.jsonl"
-    # Scale 2: the decision then changes halfway through the clip (at full size, at frame 7: often before the
+    # Scale 2: the decision then changes as said above (at full size, first at frame 7: often before the
     # page has loaded).
     run = subprocess.Popen([sys.executable, "-m", "bbme", "detect", str(clip), "--backend", "numpy", "--realtime",
                             "--scale", "2", "--serve", "127.0.0.1:0", "-j", str(js), "-q"],
@@ -225,7 +226,7 @@ def test_browser_shows_the_stream_and_the_changing_decision(tmp_path, chromium):
             run.wait()
     assert run.returncode == 0, stderr
     records = {r["frame"]: r for r in map(json.loads, js.read_text().splitlines())}
-    assert len(records) == 59
+    assert len(records) == 95
     # The decision shown is the one the run decided for the frame shown, and it changes.
     for state in seen:
         assert state["decision"] == records[int(state["frame"])]["decision"], state
