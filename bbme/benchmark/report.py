@@ -199,9 +199,9 @@ class Report:
     def from_dict(cls, record: dict) -> "Report":
         """The report that :meth:`as_dict` wrote (a run's ``--json``), to tabulate again.
 
-        What ``as_dict`` derives (targets, ratios kept, per-stream memory) is computed
-        again from the rows; configurations that ``bench/specs`` no longer names lose
-        only their copy bounds.
+        The rows keep their ratios; the targets and the memory per stream that
+        ``as_dict`` derives are computed again from them. A configuration that
+        ``bench/specs`` no longer names loses only its copy bound.
         """
         from .specs import configs as named_configs
 
