@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,9 +185,12 @@ def test_tables_and_json_are_well_formed(tiny_report, tmp_path):
     for key in ("python", "numpy", "opencv", "warp", "pyopencl", "pocl"):
         assert key in data["versions"]
     assert data["versions"]["numpy"] == np.__version__
-    # A run's JSON tabulates again exactly as the run did.
+    # A run's JSON tabulates again exactly as the run did, also through bench/render_json.py.
     again = benchmark.Report.from_dict(data)
     assert benchmark.format_report(again, markdown=True) == text and again.as_dict() == data
+    script = Path(__file__).resolve().parents[1] / "bench" / "render_json.py"
+    rendered = subprocess.run([sys.executable, str(script), str(path)], capture_output=True, text=True, check=True)
+    assert rendered.stdout == text + "\n"
     assert len(data["measurements"]) == len(tiny_report.measurements)
     assert all(m["memory_constant"] and "memory_per_stream" in m and m["runs"] == 2 for m in data["measurements"])
     assert data["configs"]["paper"]["width"] == TINY.width and data["settings"]["repeats"] == 2
