@@ -374,8 +374,7 @@ def test_graph_forwards_every_step_its_search_writes_for_itself():
     from bbme.backends.warp.graph import GraphStream
     from bbme.backends.warp.stream import WarpStream
 
-    overridden = {name for name, value in vars(WarpStream).items()
-                  if name in vars(Stream) and not name.startswith("_")}
+    overridden = {name for name in vars(WarpStream) if name in vars(Stream) and not name.startswith("_")}
     assert {"upload_frames", "input_buffer", "submit", "collect"} <= overridden
     assert overridden - set(vars(GraphStream)) == set()
 
