@@ -16,7 +16,7 @@
 set -uo pipefail
 what=${1:-all}
 source "$(dirname "$0")/gpu_setup.sh"
-record_machine warp pyopencl
+record_machine warp pyopencl setuptools
 
 status=0
 if [ "$what" = tests ] || [ "$what" = all ]; then
