@@ -115,9 +115,7 @@ class GraphStream(Stream):
     def collect(self):
         if not self.search.is_cuda:
             return super().collect()
-        if not self._pending:
-            raise RuntimeError("collect() without a frame submitted and not yet collected")
-        ticket = self._pending.popleft()
+        ticket = super().collect()  # the oldest queued ticket, or Stream's error when none is
         return None if ticket is None else self.search.finish_download(ticket)
 
     def preload(self, frame_sets) -> None:

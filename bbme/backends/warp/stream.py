@@ -377,9 +377,7 @@ class WarpStream(Stream):
         if not self.is_cuda:
             return super().collect()
         self._check_open()
-        if not self._pending:
-            raise RuntimeError("collect() without a frame submitted and not yet collected")
-        ticket = self._pending.popleft()
+        ticket = super().collect()  # the oldest queued ticket, or Stream's error when none is
         return None if ticket is None else self.finish_download(ticket)
 
     def advance(self) -> None:
