@@ -12,7 +12,8 @@ A frame (or, for :class:`~bbme.BatchDetector`, a batch of frames) may be
   whose interface names the producer's stream (CuPy, Numba) is read through
   the interface; the others through DLPack where they speak it (PyTorch's
   interface names no stream), so that the producer's work is ordered before
-  the detector's either way;
+  the detector's either way; Warp's own CUDA arrays as they are (their
+  order is Warp's current stream, on which a Warp backend runs);
 * a ``pyopencl.array.Array``.
 
 :func:`as_frames` classifies the input into :class:`Frames` and checks what
@@ -57,7 +58,8 @@ class Frames:
     location : str
         ``"host"``, ``"cuda"`` or ``"opencl"``.
     protocol : str
-        How it was read: ``"numpy"``, ``"dlpack"``, ``"cuda_array_interface"`` or ``"pyopencl"``.
+        How it was read: ``"numpy"``, ``"dlpack"``, ``"cuda_array_interface"``, ``"warp"`` (a Warp CUDA
+        array) or ``"pyopencl"``.
     shape : tuple of int, or None
         (H, W[, 3]), or (batch, H, W[, 3]); ``None`` for a DLPack CUDA tensor
         until a backend views it (:attr:`resolved`).
@@ -76,8 +78,8 @@ class Frames:
     source : object
         The caller's object, kept referenced while the frames are in use.
     view : object
-        A backend's own view of device frames (a ``warp.array`` of a DLPack
-        tensor), where it made one to resolve them.
+        A ``warp.array`` over device frames: a Warp CUDA array itself, or a
+        Warp backend's view of a DLPack tensor, made to resolve it.
     batched_from : int or None
         Set by :meth:`batched`: the frame's number of dimensions before the
         leading batch axis of 1 was added.
@@ -222,6 +224,28 @@ def _dlpack_device(value):
     return int(kind), int(ordinal)
 
 
+def _is_warp_cuda_array(value) -> bool:
+    # By module first: importing nothing, and cheap for every other kind of input.
+    if not (type(value).__module__ or "").startswith("warp"):
+        return False
+    import warp as wp
+
+    return isinstance(value, wp.array) and value.device.is_cuda
+
+
+def _from_warp(value, name: str) -> tuple[Frames, np.dtype]:
+    """A Warp CUDA array as it is: its pointer, layout and device, no DLPack view."""
+    import warp as wp
+
+    try:
+        dtype = np.dtype(wp.dtype_to_numpy(value.dtype))
+    except (TypeError, KeyError) as exc:  # a vector or struct type: no NumPy scalar
+        raise TypeError(f"{name} must have dtype uint8, got a Warp array of {value.dtype.__name__}") from exc
+    frames = Frames(location="cuda", protocol="warp", shape=tuple(value.shape), strides=tuple(value.strides),
+                    source=value, pointer=int(value.ptr or 0), device=value.device.ordinal, view=value)
+    return frames, dtype
+
+
 def _from_cuda_interface(value, interface: dict, name: str) -> tuple[Frames, np.dtype]:
     for key in ("shape", "typestr", "data"):
         if key not in interface:
@@ -272,6 +296,11 @@ def as_frames(value, *, name: str = "frame", batch: int | None = None) -> Frames
         check_values(value.dtype, value.shape, name, batch=batch)
         frames = Frames(location="opencl", protocol="pyopencl", shape=tuple(value.shape),
                         strides=tuple(value.strides), source=value)
+        check_device_layout(frames, name, batch=batch)
+        return frames
+    if _is_warp_cuda_array(value):
+        frames, dtype = _from_warp(value, name)
+        check_values(dtype, frames.shape, name, batch=batch)
         check_device_layout(frames, name, batch=batch)
         return frames
     interface = _cuda_interface(value)

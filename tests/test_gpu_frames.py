@@ -191,6 +191,20 @@ def test_cuda_frames_refused_by_opencl_and_cpu(clip):
             bbme.Detector(backend=backend).process(array)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "vec3"])
+def test_warp_cuda_arrays_of_another_dtype_are_refused(dtype, clip):
+    # Warp's own CUDA arrays are read as they are (no DLPack view): their dtype is checked the same.
+    import warp as wp
+
+    device = CUDA[0][0].split(":", 1)[1]
+    if dtype == "vec3":
+        array = wp.zeros(clip[0].shape[:2], dtype=wp.vec3, device=device)
+    else:
+        array = wp.array(clip[0].astype(np.float32), dtype=wp.float32, device=device)
+    with pytest.raises(TypeError, match="frame must have dtype uint8, got"):
+        bbme.Detector(backend=CUDA[0][0]).process(array)
+
+
 def test_following_warps_current_stream(cuda_engine, clip):
     # The caller switches Warp's current stream between frames: the detector follows it, in order.
     import warp as wp

@@ -18,6 +18,9 @@ frames and downloads the results, and its
 the graph stream only decides, per step, whether to replay or to launch.
 Everything else, device frames, the pinned staging buffer and the
 overlapped ``submit``/``collect`` of CUDA included, is the search stream's.
+On CUDA each graph ends with the copy of its frame's results into its
+slot's pinned mirror, so that a frame from the host costs the host one
+upload (a copy and two events), one replay and one wait.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ class GraphStream(Stream):
         #: The stream whose launches the graphs hold.
         self.search = search
         self._queued = False  # True while this frame's match and reduce are queued in its graph
+        self._replayed = False  # True when this frame's graph, its results' copy included, is queued
         # WarpBackend.open_stream holds the device lock meanwhile: a CPU capture is process-wide in Warp.
         self._graphs = [search.capture_frame(slot) for slot in (0, 1)]
 
@@ -62,10 +66,10 @@ class GraphStream(Stream):
     def preprocess(self) -> None:
         if self.primed:
             self.search.replay(self._graphs[self.search.current_slot])
-            self._queued = True
+            self._queued = self._replayed = True
         else:
             self.search.preprocess()
-            self._queued = False
+            self._queued = self._replayed = False
 
     def match(self) -> None:
         if not self._queued:
@@ -79,7 +83,7 @@ class GraphStream(Stream):
 
     def advance(self) -> None:
         self.search.advance()
-        self._queued = False
+        self._queued = self._replayed = False
 
     # -- the search stream's ---------------------------------------------------------------------
     @property
@@ -110,7 +114,7 @@ class GraphStream(Stream):
             return
         self.upload(frames)
         self.preprocess()
-        self._queue_search(lambda: self.search.start_download(maps))
+        self._queue_search(lambda: self.search.start_download(maps, copies_queued=self._replayed))
 
     def collect(self):
         if not self.search.is_cuda:
@@ -125,7 +129,7 @@ class GraphStream(Stream):
         self.search.use_preloaded(k)
 
     def download(self, maps: bool):
-        return self.search.download(maps)
+        return self.search.download(maps, copies_queued=self._replayed)
 
     def synchronize(self) -> None:
         self.search.synchronize()

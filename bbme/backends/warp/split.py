@@ -80,7 +80,7 @@ class SplitStream(PrunedStream):
         y0, y1 = first * s, (end * s if end < g.grid_height else g.proc_height)
         # lanes = 1: one CPU thread per row (see WarpStream._launch_strided).
         launches = [
-            self._record(kernels.preprocess, y0, y1 - y0, 1, [self._frames, proc, g.channels, g.scale, 1]),
+            self._record(kernels.preprocess, y0, y1 - y0, 1, [self._inputs[slot], proc, g.channels, g.scale, 1]),
             self._record(kernels.column_sums, first, end - first, 1, [proc, self._columns, s, 1]),
             self._record(kernels.window_sums, first, end - first, 1, [self._columns, sums, s, 1]),
         ]

@@ -31,9 +31,11 @@ MOTION, COST, MASK, IMAGE, SECOND, TEXTURE, VERTICAL_TEXTURE = range(7)
 class WarpStream(Stream):
     """Device state of ``batch`` streams on one Warp device.
 
-    Device buffers (``frames`` is (batch, H, W, channels); grey input has one channel)::
+    Device buffers (``inputs`` are (batch, H, W, channels); grey input has one channel)::
 
-        frames      (batch, H, W, C) uint8        the uploaded input frames
+        inputs[0..1] (batch, H, W, C) uint8       the uploaded input frames, one buffer per processed-frame
+                                                  slot on CUDA (so a frame's upload overlaps the previous
+                                                  frame's kernels), one buffer for both on the CPU
         proc[0..1]  (batch, PH, PW) uint8         processed frames; ``advance`` swaps their roles
         maps        (batch, P, grid_h, grid_w)    int32 planes: motion, cost, mask, motion image, and
                                                   for a confidence stream (P = 7) runner-up and the
@@ -48,7 +50,10 @@ class WarpStream(Stream):
     (double-buffered pinned staging, an upload stream of the stream's own,
     pinned result mirrors), device frames are copied on the device, and
     :meth:`submit` queues a frame without waiting for the previous one's
-    results.
+    results. Everything a frame uses twice over (its input buffer, its
+    staging buffer, its result mirror) is chosen by its processed-frame slot,
+    so that the two graphs of the ``graph`` variant, one per slot, hold
+    their frame's whole path, the copy of its results included.
     """
 
     #: Threads per CUDA thread block of the two reduction passes (the CPU runs one lane per block).
@@ -80,7 +85,8 @@ class WarpStream(Stream):
 
         self._device_arrays = {}
         self._host_arrays = {}
-        self._frames = self._device_array("frames", self._frames_shape, wp.uint8)
+        inputs = [self._device_array(f"inputs{i}", self._frames_shape, wp.uint8) for i in range(2 if self.is_cuda else 1)]
+        self._inputs = inputs if self.is_cuda else inputs * 2
         self._proc = [self._device_array(f"proc{i}", (batch, g.proc_height, g.proc_width), wp.uint8)
                       for i in range(2)]
         self._cur = 0  # index in _proc of the current frame; the other is the previous one
@@ -90,14 +96,13 @@ class WarpStream(Stream):
 
         if self.is_cuda:
             self._transfers = CudaTransfers(dev, frames_shape=self._frames_shape, summary_shape=(batch, summary_len),
-                                            maps_shape=maps_shape, host_array=self._host_array,
-                                            device_array=self._device_array, lock=self._lock)
+                                            maps_shape=maps_shape, host_array=self._host_array, lock=self._lock)
             self._input_view = None
         else:
             self._transfers = None
             self._summary_view = self._summary.numpy()
             self._maps_view = self._maps.numpy()
-            self._input_view = self._frames.numpy()
+            self._input_view = self._inputs[0].numpy()
 
         self._rows_kernel = warp_reduce.reduce_rows_kernel(warp_reduce.histogram_width(g.bins))
         self._columns_kernel = warp_reduce.reduce_columns_kernel()
@@ -187,7 +192,7 @@ class WarpStream(Stream):
             raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
         frames = frames.reshape(self._frames_shape)
         if self.is_cuda:
-            self._transfers.upload_host(frames, self._frames)
+            self._transfers.upload_host(frames, self._inputs[self._cur], self._cur)
         else:
             np.copyto(self._input_view, frames)  # host memory: no Warp call
 
@@ -196,7 +201,7 @@ class WarpStream(Stream):
         self._check_open()
         if not self.is_cuda:
             return None
-        return self._transfers.next_staging().reshape(self._input_shape)
+        return self._transfers.next_staging(self._cur).reshape(self._input_shape)
 
     def upload_frames(self, frames: Frames) -> None:
         """Host frames through :meth:`upload`; CUDA frames copied on the device into the input buffer."""
@@ -206,7 +211,7 @@ class WarpStream(Stream):
             return
         if frames.shape != self._input_shape:
             raise ValueError(f"frames must have shape {self._input_shape} (batch, *frame shape), got {frames.shape}")
-        self._transfers.upload_device(frames, self._frames)
+        self._transfers.upload_device(frames, self._inputs[self._cur])
 
     @property
     def resident_preload(self) -> bool:
@@ -227,19 +232,19 @@ class WarpStream(Stream):
         self._preloaded = sets
 
     def use_preloaded(self, k: int) -> None:
-        """Copy preloaded set ``k`` into the input buffer on the device; the graphs keep reading that buffer."""
+        """Copy preloaded set ``k`` into the current slot's input buffer on the device, which its graph reads."""
         self._check_open()
-        size = self._frames.size
+        size = self._inputs[0].size
         if not 0 <= k < self._preloaded.size // size:
             raise IndexError(f"k must be in [0, {self._preloaded.size // size}), got {k}")
         with self._lock:
-            self._wp.copy(self._frames, self._preloaded, src_offset=k * size, count=size)
+            self._wp.copy(self._inputs[self._cur], self._preloaded, src_offset=k * size, count=size)
 
     def _preprocess_kernels(self, slot: int) -> None:
         """Preprocess the uploaded frames into processed-frame buffer ``slot``."""
         g = self.geometry
         self._launch_strided(self._common.preprocess, g.proc_height, g.proc_width,
-                             [self._frames, self._proc[slot], g.channels, g.scale])
+                             [self._inputs[slot], self._proc[slot], g.channels, g.scale])
         if self.confidence:
             # Step 4c needs only the current frame.
             self._launch_strided(self._common.texture, g.grid_height, g.grid_width,
@@ -266,7 +271,9 @@ class WarpStream(Stream):
         return self._cur
 
     def capture_frame(self, slot: int):
-        """A graph of one whole frame's launches (steps 1-8) with buffer ``slot`` as the current one.
+        """A graph of one whole frame's launches (steps 1-8) with buffer ``slot`` as the current one;
+        on CUDA it ends with the copy of the results into the slot's pinned mirror (see
+        :meth:`start_download`'s ``copies_queued``).
 
         The caller holds the device lock (a CPU capture is process-wide in
         Warp); the modules are loaded at open, so the capture loads none.
@@ -279,20 +286,30 @@ class WarpStream(Stream):
                 self._preprocess_kernels(slot)
                 self._search_kernels()
                 self._reduce_kernels()
+                if self.is_cuda:
+                    # Into the slot's pinned mirror; the maps every frame where a confidence stream needs them.
+                    self._transfers.copy_results(slot, self._summary, self._maps if self.confidence else None)
         finally:
             self._cur = saved
         return capture.graph
 
     def replay(self, graph) -> None:
-        """Launch a graph of :meth:`capture_frame`."""
+        """Launch the graph of :meth:`capture_frame` for the current slot."""
         self._check_open()
         with self._lock:
             self._wp.capture_launch(graph)
+            self._input_read()
 
     def preprocess(self) -> None:
         self._check_open()
         with self._lock:
             self._preprocess_kernels(self._cur)
+            self._input_read()
+
+    def _input_read(self) -> None:
+        """After the current slot's preprocessing is queued: its input buffer may take a frame again then."""
+        if self.is_cuda:
+            self._transfers.input_read(self._cur)
 
     def match(self) -> None:
         self._check_open()
@@ -314,17 +331,30 @@ class WarpStream(Stream):
                         inputs=[self._maps, self._summary, g.grid_height, g.grid_width, g.bins, self._hist_offset],
                         block_dim=self._threads(self.COLUMN_THREADS), device=self.device)
 
-    def download(self, maps: bool) -> list[StepOutputs]:
+    def download(self, maps: bool, *, copies_queued: bool = False) -> list[StepOutputs]:
         """Wait for the device; return the small results, and the maps when ``maps`` is true
-        (motion, cost, runner-up and both textures always for a confidence stream)."""
+        (motion, cost, runner-up and both textures always for a confidence stream).
+        ``copies_queued``: see :meth:`start_download`."""
         self._check_open()
         if not self.is_cuda:
             return self._outputs(self._summary_view, self._maps_view, maps)
-        return self.finish_download(self.start_download(maps))
+        return self.finish_download(self.start_download(maps, copies_queued=copies_queued))
 
-    def start_download(self, maps: bool) -> tuple[int, bool]:
-        """On CUDA, queue the copy of this frame's results; the ticket :meth:`finish_download` waits on."""
-        slot = self._transfers.start_download(self._summary, self._maps, with_maps=maps or self.confidence)
+    def start_download(self, maps: bool, *, copies_queued: bool = False) -> tuple[int, bool]:
+        """On CUDA, queue the copy of this frame's results into the current slot's pinned mirror; the
+        ticket :meth:`finish_download` waits on.
+
+        ``copies_queued``: a replayed graph of :meth:`capture_frame` has
+        queued the copy of the summary, and of the maps for a confidence
+        stream; only the maps that ``maps`` asks for besides are copied here.
+        """
+        slot, with_maps = self._cur, maps or self.confidence
+        summary = None if copies_queued else self._summary
+        planes = self._maps if with_maps and not (copies_queued and self.confidence) else None
+        with self._lock:
+            if summary is not None or planes is not None:
+                self._transfers.copy_results(slot, summary, planes)
+            self._transfers.results_queued(slot)
         return slot, maps
 
     def finish_download(self, ticket: tuple[int, bool]) -> list[StepOutputs]:
@@ -407,7 +437,7 @@ class WarpStream(Stream):
             self._release()
             self._device_arrays.clear()
             self._host_arrays.clear()
-            self._frames = self._proc = self._maps = self._summary = self.registration = None
+            self._inputs = self._proc = self._maps = self._summary = self.registration = None
             self._transfers = self._input_view = self._summary_view = self._maps_view = None
         self.closed = True
 
