@@ -3,7 +3,7 @@
 Every buffer a frame uses is chosen by its *slot*, the processed-frame slot
 (0 or 1) of the stream that the frame becomes current in, so that frame
 ``i`` uses slot ``i % 2`` throughout. Host frames are copied (by up to four
-host threads for frames of 256 KiB and more) into pinned staging buffer
+host threads for frames of 1 MiB and more) into pinned staging buffer
 ``slot``, then to input buffer ``slot`` on the stream's own *upload* CUDA
 stream, and the compute stream (the device's current Warp stream, which the
 kernels run on; it follows Warp's current stream if the caller changes it)
@@ -48,8 +48,9 @@ from ...frames import Frames
 
 __all__ = ["CudaTransfers", "ParallelCopy", "device_view"]
 
-#: Below this many bytes a frame is copied by one thread.
-PARALLEL_COPY_BYTES = 1 << 18
+#: Below this many bytes a frame is copied by one thread: at 256 KiB, a 640x480 BGR frame (0.9 MB) in four
+#: bands took longer than in one (1,923 against 2,892 fps on an H200 host, bench/results/2026-12-21-h200-transfers.md).
+PARALLEL_COPY_BYTES = 1 << 20
 
 
 class ParallelCopy:
