@@ -48,8 +48,8 @@ from ...frames import Frames
 
 __all__ = ["CudaTransfers", "ParallelCopy", "device_view"]
 
-#: Below this many bytes a frame is copied by one thread: at 256 KiB, a 640x480 BGR frame (0.9 MB) in four
-#: bands took longer than in one (1,923 against 2,892 fps on an H200 host, bench/results/2026-12-21-gpu-transfers.md).
+#: Below this many bytes a frame is copied by one thread; a 640x480 BGR frame (0.9 MB) is: in four bands it
+#: was not measured faster (bench/results/2026-12-21-gpu-transfers.md).
 PARALLEL_COPY_BYTES = 1 << 20
 
 
