@@ -68,6 +68,13 @@ class Preset:
         the robust pseudo-perspective fit of step 11.
     fit_terms : int
         1, 3 or 5 terms of the background model.
+    fit_balance : int
+        0: every confident block counts the same in the fit; ``n``: the grid
+        is cut into ``n`` x ``n`` cells, each occupied cell counting the same
+        (``docs/ALGORITHM.md`` step 11). The default preset's 3, thirds across
+        and down, keeps a textured walker to the few cells it covers, so that
+        plain walls around it still say how the background moves; 2, 4 and 6
+        were measured beside it (``docs/QUALITY.md``).
     min_fit_blocks : int
         Confident blocks a fit needs; with fewer, nothing is moving.
     spread_floor : float
@@ -118,6 +125,7 @@ class Preset:
     min_texture: int = 2
     background: str = "peak"
     fit_terms: int = 5
+    fit_balance: int = 0
     min_fit_blocks: int = 20
     spread_floor: float = 0.5
     spreads: float = 3.0
@@ -138,7 +146,7 @@ class Preset:
 
     def __post_init__(self) -> None:
         for name in ("uniqueness", "distinctness", "vertical_distinctness", "min_texture", "min_fit_blocks",
-                     "region_bridge"):
+                     "region_bridge", "fit_balance"):
             check_int(name, getattr(self, name), minimum=0)
         check_int("vertical_range", self.vertical_range, minimum=0, maximum=MAX_VERTICAL_RANGE)
         for name in ("min_region_blocks", "confirm_hits", "confirm_window", "hold"):
@@ -193,7 +201,7 @@ PRESETS: dict[str, Preset] = {
         "default", "vertical registration, match confidence, a robust ego-motion fit, moving blocks either "
                    "way, changed blocks on a still camera, regions, tracking and steering with hysteresis",
         confidence=True, baseline_s=0.1, vertical_range=3, vertical_distinctness=50, background="fit",
-        max_vertical=0.5,
+        fit_balance=3, max_vertical=0.5,
         change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }
 

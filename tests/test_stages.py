@@ -179,6 +179,43 @@ def test_a_followed_walker_moves_against_the_background():
     assert moving[8:22, 18:24].all() and moving.sum() == 14 * 6
 
 
+def test_a_balanced_fit_keeps_a_background_that_a_textured_walker_outnumbers():
+    # A followed walker in print clothes holds most of the confident blocks, in one corner of the grid;
+    # the textureless background leaves a few spread over the rest. Counted block by block, the walker is
+    # the "background"; counted cell by cell (balance), the background is.
+    motion = np.full((30, 40), 5, np.int32)
+    motion[6:24, 16:24] = 0
+    confident = np.zeros((30, 40), bool)
+    confident[6:24, 16:24] = True  # 144 walker blocks
+    confident[::4, ::5] = True  # 80 background blocks over the whole grid (a few on the walker)
+    plain = fit_background(motion, confident, min_blocks=20, spread_floor=0.5, max_terms=1)
+    balanced = fit_background(motion, confident, min_blocks=20, spread_floor=0.5, max_terms=1, balance=3)
+    assert plain.coefficients[0] == pytest.approx(0, abs=0.01)
+    assert balanced.coefficients[0] == pytest.approx(5, abs=0.01) and balanced.spread == 0.5
+    moving = moving_blocks(motion, confident, balanced, geometry=FIT_GEOMETRY, spreads=3, min_residual=1.5)
+    assert moving[6:24, 16:24].all() and moving.sum() == 18 * 8
+
+
+def test_balance_weights_give_every_occupied_cell_the_same_weight():
+    from bbme.stages.egomotion import balance_weights
+
+    used = np.array([0, 1, 2, 39, 1199])  # three blocks in the top-left cell, one top-right, one bottom-right
+    weights = balance_weights((30, 40), used, 2)
+    np.testing.assert_allclose(weights, np.array([1 / 3, 1 / 3, 1 / 3, 1, 1]) * 5 / 3)
+    assert weights.mean() == pytest.approx(1)
+
+
+def test_the_weighted_median_and_spread():
+    from bbme.stages.robust import weighted_median, weighted_spread
+
+    values = np.array([3.0, 1.0, 2.0, 10.0])
+    assert weighted_median(values, np.ones(4)) == 2.0  # the lower middle value of an even count
+    assert weighted_median(values, np.array([1, 1, 1, 5.0])) == 10.0
+    assert weighted_median(values, np.array([1, 4, 1, 1.0])) == 1.0
+    assert weighted_spread(np.array([-1.0, 1.0, 4.0]), np.ones(3), 0.5) == pytest.approx(1.4826)
+    assert weighted_spread(np.zeros(3), np.ones(3), 0.5) == 0.5
+
+
 def test_blocks_whose_range_cuts_off_the_background_are_not_judged():
     # A pan moves the image 5 px left (motion -5). The last block column can search only motions 0..16
     # (its candidates must stay inside the frame), so whatever it finds there says nothing; the first

@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .robust import median, robust_spread
+from .robust import median, robust_spread, weighted_median_of_integers, weighted_spread
 
 __all__ = ["TERMS", "BackgroundModel", "fit_background"]
 
@@ -138,8 +138,25 @@ def _design(grid_height: int, grid_width: int, terms: int) -> _Design:
     return design
 
 
+@lru_cache(maxsize=64)
+def _cell_of_block(grid_height: int, grid_width: int, cells: int) -> np.ndarray:
+    """(grid_height * grid_width,) intp: each block's cell of the ``cells`` x ``cells`` partition, row-major."""
+    rows, cols = np.mgrid[0:grid_height, 0:grid_width]
+    cell = ((rows * cells // grid_height) * cells + cols * cells // grid_width).ravel()
+    cell.setflags(write=False)
+    return cell
+
+
+def balance_weights(shape: tuple[int, int], used: np.ndarray, cells: int) -> np.ndarray:
+    """Per used block (flat indices ``used``), ``1 / n``: ``n`` the used blocks in its cell of a ``cells`` x
+    ``cells`` partition of the grid, so that every occupied cell weighs the same; scaled to a mean of 1."""
+    cell = _cell_of_block(*shape, cells).take(used)
+    weights = 1.0 / np.bincount(cell).take(cell)
+    return weights * (used.size / weights.sum())
+
+
 def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int, spread_floor: float,
-                   max_terms: int = 5) -> BackgroundModel | None:
+                   max_terms: int = 5, balance: int = 0) -> BackgroundModel | None:
     """Fit the background's motion field to the confident blocks.
 
     Parameters
@@ -156,6 +173,12 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         1 (a pan), 3 (plus linear terms) or 5 (pseudo-perspective, default).
         Fewer are fitted when there are fewer than :data:`BLOCKS_PER_TERM`
         confident blocks per term.
+    balance : int
+        0: every confident block counts the same. ``n`` > 0: the grid is cut
+        into ``n`` x ``n`` cells and each occupied cell counts the same
+        (:func:`balance_weights`) in the start, the weights and the spread, so
+        that a textured object holding many confident blocks in a small part
+        of the image does not outvote a background spread thinly over the rest.
 
     Returns
     -------
@@ -173,14 +196,21 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     u = motion.ravel().take(used).astype(np.float64)
     # Row 0: the weights, for the normal matrix; row 1: the weights times the motions, for the right-hand side.
     weighted = np.empty((2, count))
+    prior = balance_weights(motion.shape, used, balance) if balance else None
+
+    def spread_of(residuals):
+        return robust_spread(residuals, spread_floor) if prior is None else weighted_spread(residuals, prior, spread_floor)
+
     p = np.zeros(terms)
-    p[0] = median(u)
+    p[0] = median(u) if prior is None else weighted_median_of_integers(motion.ravel().take(used), prior)
     for _ in range(ITERATIONS):
         residuals = u - a @ p
-        z = residuals / (TUKEY_C * robust_spread(residuals, spread_floor))
+        z = residuals / (TUKEY_C * spread_of(residuals))
         weights = weighted[0]
         np.maximum(1 - z * z, 0.0, out=weights)  # Tukey's biweight: (1 - z^2)^2 inside |z| < 1, 0 beyond
         weights *= weights
+        if prior is not None:
+            weights *= prior
         if np.count_nonzero(weights) < terms:
             break
         np.multiply(weights, u, out=weighted[1])
@@ -194,7 +224,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         if converged:
             break
     residuals = u - a @ p
-    spread = robust_spread(residuals, spread_floor)
+    spread = spread_of(residuals)
     inliers = int(np.count_nonzero(np.abs(residuals) < TUKEY_C * spread))
     field = (p @ design.terms).reshape(motion.shape)
     return BackgroundModel(tuple(p.tolist()), spread, count, inliers, field)

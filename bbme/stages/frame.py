@@ -91,7 +91,7 @@ class HostStages:
                                      vertical_distinctness=0 if still else p.vertical_distinctness)
             if p.background == "fit":
                 model = fit_background(out.motion, valid, min_blocks=p.min_fit_blocks,
-                                       spread_floor=p.spread_floor, max_terms=p.fit_terms)
+                                       spread_floor=p.spread_floor, max_terms=p.fit_terms, balance=p.fit_balance)
                 mask = moving_blocks(out.motion, valid, model, geometry=g, spreads=p.spreads,
                                      min_residual=p.min_residual, max_vertical=p.max_vertical)
                 if p.change_spreads is not None:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MAD_TO_SIGMA", "median", "sorted_median", "robust_spread"]
+__all__ = ["MAD_TO_SIGMA", "median", "sorted_median", "robust_spread", "weighted_median", "weighted_median_of_integers",
+           "weighted_spread"]
 
 #: MAD to standard deviation for Gaussian residuals.
 MAD_TO_SIGMA = 1.4826
@@ -30,3 +31,28 @@ def median(values: np.ndarray) -> float:
 def robust_spread(deviations: np.ndarray, floor: float) -> float:
     """``1.4826 * median |deviations|``, a standard deviation that outliers do not move; at least ``floor``."""
     return max(MAD_TO_SIGMA * median(np.abs(deviations)), floor)
+
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The lower weighted median: the smallest value whose weights, with the smaller values', reach half.
+
+    ``weights`` are positive; equal weights give the lower of the two middle
+    values of an even count (not their mean, as :func:`median`). Equal values
+    may come in any order: the value where the running sum reaches half does
+    not depend on it.
+    """
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    return float(values[order[int(np.searchsorted(cumulative, cumulative[-1] / 2))]])
+
+
+def weighted_median_of_integers(values: np.ndarray, weights: np.ndarray) -> int:
+    """:func:`weighted_median` of integer ``values``, by a weighted count of each value (no sort)."""
+    low = int(values.min())
+    cumulative = np.cumsum(np.bincount(values - low, weights=weights))
+    return low + int(np.searchsorted(cumulative, cumulative[-1] / 2))
+
+
+def weighted_spread(deviations: np.ndarray, weights: np.ndarray, floor: float) -> float:
+    """:func:`robust_spread` with each deviation counted by its weight (the weighted median of ``|deviations|``)."""
+    return max(MAD_TO_SIGMA * weighted_median(np.abs(deviations), weights), floor)
