@@ -6,7 +6,7 @@ device's own clock (a profiling queue's events), for each preset with and
 without the maps, in alternating rounds so that a shared machine's load
 weighs on every setting alike::
 
-    python bench/fixed_costs.py --rounds 5 --frames 300
+    python bench/fixed_costs.py --rounds 5 --frames 300 [--presets paper,default]
 
 Host pieces of a frame, in order (the detector's own code, called piece by piece):
 
@@ -204,10 +204,13 @@ def main(argv=None) -> int:
     parser.add_argument("--backend", default="opencl:0:0")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--frames", type=int, default=300, help="frames per setting and round")
+    parser.add_argument("--presets", default="paper,default",
+                        help="comma-separated presets, settings allowed (default: paper,default); "
+                             "e.g. default,default:fit_balance=0 for an A/B of one setting")
     args = parser.parse_args(argv)
     config = benchmark.CONFIGS[benchmark.PAPER]
     frames = benchmark.bench_frames(config)
-    settings = [(p, m) for p in ("paper", "default") for m in (False, True)]
+    settings = [(p, m) for p in args.presets.split(",") for m in (False, True)]
     rounds = {s: [] for s in settings}
     load = [os.getloadavg()]
     for _ in range(args.rounds):
