@@ -12,6 +12,9 @@ blocks by iteratively reweighted least squares with Tukey's biweight, started
 from the median, so that moving objects (a minority of the confident blocks)
 do not pull it. The spread of the inliers' residuals, by the median absolute
 deviation, says how far a block must depart from the model to be moving.
+With ``balance``, each occupied cell of an ``n`` x ``n`` partition of the
+image counts the same in all three, so that "a minority" means a minority
+of the image, not of its texture.
 """
 
 from __future__ import annotations
