@@ -216,6 +216,17 @@ def test_the_weighted_median_and_spread():
     assert weighted_spread(np.zeros(3), np.ones(3), 0.5) == 0.5
 
 
+def test_the_weighted_median_of_integers_counts_what_the_sort_orders():
+    # The fit's start takes the integer motions' weighted median by a weighted count: the same value.
+    from bbme.stages.robust import weighted_median, weighted_median_of_integers
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        values = rng.integers(-16, 17, int(rng.integers(1, 200)))
+        weights = rng.random(values.size) + 0.01
+        assert weighted_median_of_integers(values, weights) == weighted_median(values.astype(np.float64), weights)
+
+
 def test_blocks_whose_range_cuts_off_the_background_are_not_judged():
     # A pan moves the image 5 px left (motion -5). The last block column can search only motions 0..16
     # (its candidates must stay inside the frame), so whatever it finds there says nothing; the first
