@@ -196,7 +196,8 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
     pairs = design.pairs
     products = design.table.take(used, axis=0)  # (count, pairs + terms)
     a = products[:, pairs:]  # (count, terms): the design matrix
-    u = motion.ravel().take(used).astype(np.float64)
+    motions = motion.ravel().take(used)
+    u = motions.astype(np.float64)
     # Row 0: the weights, for the normal matrix; row 1: the weights times the motions, for the right-hand side.
     weighted = np.empty((2, count))
     prior = balance_weights(motion.shape, used, balance) if balance else None
@@ -205,7 +206,7 @@ def fit_background(motion: np.ndarray, confident: np.ndarray, *, min_blocks: int
         return robust_spread(residuals, spread_floor) if prior is None else weighted_spread(residuals, prior, spread_floor)
 
     p = np.zeros(terms)
-    p[0] = median(u) if prior is None else weighted_median_of_integers(motion.ravel().take(used), prior)
+    p[0] = median(u) if prior is None else weighted_median_of_integers(motions, prior)
     for _ in range(ITERATIONS):
         residuals = u - a @ p
         z = residuals / (TUKEY_C * spread_of(residuals))
