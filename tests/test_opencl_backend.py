@@ -122,6 +122,33 @@ def test_without_platform_probe_says_what_to_install(monkeypatch, failure):
         OpenCLBackend.open("opencl")
 
 
+def test_a_device_that_cannot_compile_is_left_out_with_the_compilers_words(monkeypatch):
+    """A listed device whose compiler fails (PoCL's LLVM on a CPU newer than itself) is not offered."""
+    family = sys.modules[OpenCLBackend.__module__]
+    real_build = cl.Program.build
+
+    def build(self, *args, **kwargs):
+        if self.get_info(cl.program_info.DEVICES)[0].int_ptr == broken.int_ptr:
+            raise cl.RuntimeError("clBuildProgram failed: BUILD_PROGRAM_FAILURE\nerror: unknown target CPU 'generic'")
+        return real_build(self, *args, **kwargs)
+
+    first_platform = cl.get_platforms()[0]
+    broken = first_platform.get_devices()[0]
+    monkeypatch.setattr(cl.Program, "build", build)
+    monkeypatch.setattr(family, "_COMPILE_FAULTS", {})
+    monkeypatch.setattr(OpenCLBackend, "_opened", {})
+    names, reasons = OpenCLBackend.probe()
+    assert "opencl:0:0" not in names
+    assert "unknown target CPU 'generic'" in reasons["opencl:0:0"]
+    with pytest.raises(BackendUnavailableError, match="unknown target CPU"):
+        OpenCLBackend.open("opencl:0:0")
+    if len(names) > 1:  # another device compiles: the alias opens it
+        assert OpenCLBackend.open("opencl").name == names[0]
+    else:
+        with pytest.raises(BackendUnavailableError, match="cannot run"):
+            OpenCLBackend.open("opencl")
+
+
 def test_no_gpu_is_reported_where_there_is_none():
     has_gpu = any(get_backend(n).kind == "gpu" for n in CONCRETE)
     assert ("opencl:gpu" in REASONS) == (not has_gpu)

@@ -67,12 +67,43 @@ def _is_gpu(cl, device) -> bool:
     return bool(device.type & cl.device_type.GPU)
 
 
-def _enumerate(cl):
-    """Every device as ``(name, platform, device)``: GPUs first, then the others, each in OpenCL order."""
+#: Why each device that cannot compile OpenCL C cannot (``None``: it can), by device handle: checked once.
+_COMPILE_FAULTS: dict[int, str | None] = {}
+
+
+def _compile_fault(cl, device) -> str | None:
+    """Why ``device``'s OpenCL compiler fails on a one-line kernel, or ``None`` where it builds.
+
+    A driver may list a device that it cannot compile for: PoCL's wheel links
+    an LLVM that does not know CPUs newer than itself (it asks LLVM for the
+    host CPU's name, gets ``generic``, and every build fails with "unknown
+    target CPU 'generic'"). Such a device is left out, with the compiler's
+    words as the reason, rather than failing the first frame.
+    """
+    key = device.int_ptr
+    if key not in _COMPILE_FAULTS:
+        try:
+            cl.Program(cl.Context([device]), "__kernel void probe(__global int *a) { a[0] = 1; }").build()
+            _COMPILE_FAULTS[key] = None
+        except (cl.Error, RuntimeError) as exc:
+            log = " ".join(line.strip() for line in str(exc).splitlines() if "error" in line.lower())
+            _COMPILE_FAULTS[key] = (
+                f"its OpenCL compiler cannot build a one-line kernel ({log or exc}); where the driver's "
+                "compiler does not know this CPU, a newer PoCL (for example Debian's pocl-opencl-icd) runs here")
+    return _COMPILE_FAULTS[key]
+
+
+def _enumerate(cl, faults: dict[str, str] | None = None):
+    """Every device that compiles, as ``(name, platform, device)``: GPUs first, then the others, each in
+    OpenCL order. The names keep OpenCL's indices; a device left out gets its reason in ``faults``."""
     found = []
     for p, platform in enumerate(_platforms(cl)):
         for d, device in enumerate(_platform_devices(cl, platform)):
-            found.append((f"opencl:{p}:{d}", platform, device))
+            fault = _compile_fault(cl, device)
+            if fault is None:
+                found.append((f"opencl:{p}:{d}", platform, device))
+            elif faults is not None:
+                faults[f"opencl:{p}:{d}"] = fault
     found.sort(key=lambda item: not _is_gpu(cl, item[2]))  # stable: OpenCL order within a kind
     return found
 
@@ -145,11 +176,12 @@ class OpenCLBackend(Backend):
             cl = _import_pyopencl()
         except BackendUnavailableError as exc:
             return [], {"opencl": str(exc)}
-        devices = _enumerate(cl)
-        if not devices:
-            return [], {"opencl": _no_platform_reason()}
-        names = [name for name, _, _ in devices]
         reasons = {}
+        devices = _enumerate(cl, reasons)
+        if not devices:
+            return [], {**reasons, "opencl": _no_platform_reason() if not reasons else
+                        "no OpenCL device here can compile (see the opencl:P:D reasons)"}
+        names = [name for name, _, _ in devices]
         if not any(_is_gpu(cl, device) for _, _, device in devices):
             platforms = sorted({platform.name.strip() for _, platform, _ in devices})
             reasons["opencl:gpu"] = (
@@ -173,9 +205,13 @@ class OpenCLBackend(Backend):
                 )
             wanted = f"opencl:{int(match.group(1))}:{int(match.group(2))}"
         cl = _import_pyopencl()
-        devices = _enumerate(cl)
+        faults = {}
+        devices = _enumerate(cl, faults)
+        if wanted in faults:
+            raise BackendUnavailableError(f"backend {name!r} cannot run: {faults[wanted]}")
         if not devices:
-            raise BackendUnavailableError(f"backend {name!r} cannot run: {_no_platform_reason()}")
+            why = "; ".join(f"{n}: {f}" for n, f in faults.items()) or _no_platform_reason()
+            raise BackendUnavailableError(f"backend {name!r} cannot run: {why}")
         if wanted is None:
             wanted = devices[0][0]
         for concrete, platform, device in devices:
