@@ -92,6 +92,11 @@ class Preset:
         cost exceeds the median by this many robust standard deviations has
         changed and counts as moving (``docs/ALGORITHM.md`` step 12b);
         ``None``: no block does.
+    moving_change_spreads : float or None
+        While the camera moves, a textured block found moving with the
+        background whose cost per unit of texture exceeds the median by this
+        many robust standard deviations has changed and counts as moving
+        (``docs/ALGORITHM.md`` step 12c); ``None``: no block does.
     obstacles : str
         ``"columns"``: the paper's vertical projection (step 9); ``"regions"``:
         connected groups of moving blocks (step 13).
@@ -132,6 +137,7 @@ class Preset:
     min_residual: float = 1.5
     max_vertical: float | None = None
     change_spreads: float | None = None
+    moving_change_spreads: float | None = None
     obstacles: str = "columns"
     min_region_blocks: int = 8
     region_bridge: int = 1
@@ -166,7 +172,7 @@ class Preset:
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) \
                     or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name in ("max_vertical", "change_spreads"):
+        for name in ("max_vertical", "change_spreads", "moving_change_spreads"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
                                       or not math.isfinite(value) or value < 0):
@@ -180,6 +186,9 @@ class Preset:
             raise ValueError("vertical_distinctness needs confidence=True: it is one of the confidence tests")
         if self.change_spreads is not None and self.background != "fit":
             raise ValueError("change_spreads needs background='fit': its changed blocks join step 12's moving ones")
+        if self.moving_change_spreads is not None and self.background != "fit":
+            raise ValueError("moving_change_spreads needs background='fit': it compares blocks with the fitted "
+                             "background's motion")
         if self.obstacles == "regions" and not self.confidence:
             raise ValueError("obstacles='regions' needs confidence=True: without it the mask stays on the device")
 

@@ -64,6 +64,9 @@ CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
     _named("dis-default", {"preset": "default", "backend": "opencv-dis"},
            "OpenCV's DIS optical flow (ultrafast) feeding the default preset's stages"),
     *(_named(name, {"preset": preset}, preset.description) for name, preset in STAGES.items()),
+    _named("default+moving-change", {"preset": replace(_DEFAULT, name="default+moving-change",
+                                                       moving_change_spreads=6.0)},
+           "the default preset with changed blocks on a moving camera too (step 12c)"),
     _named("default-all-blocks", {"preset": replace(_DEFAULT, name="default-all-blocks", max_vertical=None)},
            "the default preset judging every block, also those the camera's motion slides vertically"),
 )))

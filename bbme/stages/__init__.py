@@ -8,6 +8,8 @@ backend computed the maps:
     which blocks' motion can be trusted (texture, uniqueness, a minimum inside the search range);
 ``change``
     while the camera stands still, the blocks whose match costs far more than the still background's;
+    while it moves (where the preset asks), those found moving with the background whose match costs far
+    more per unit of texture than the background's;
 ``egomotion``
     the background's motion field, fitted robustly to the confident blocks;
 ``moving``

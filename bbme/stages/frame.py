@@ -11,7 +11,7 @@ from ..params import Geometry, Params
 from ..presets import Preset
 from ..result import Obstacle, StepOutputs
 from ..steering import Steering
-from .change import camera_still, changed_blocks
+from .change import camera_still, changed_blocks, moving_changed_blocks
 from .confidence import confident_blocks
 from .egomotion import BackgroundModel, fit_background
 from .hysteresis import SteeringFilter
@@ -82,7 +82,7 @@ class HostStages:
             mask, projection, top, bottom = out.mask, out.projection, out.column_top, out.column_bottom
         else:
             still = None
-            if p.vertical_distinctness or p.change_spreads is not None:
+            if p.vertical_distinctness or p.change_spreads is not None or p.moving_change_spreads is not None:
                 still = camera_still(out.motion, out.texture, geometry=g, min_texture=p.min_texture)
             # The rows of a still camera's frames do not slide: the vertical test is for a moving one.
             valid = confident_blocks(out.motion, out.cost, out.second, out.texture, out.vertical_texture,
@@ -97,6 +97,10 @@ class HostStages:
                 if p.change_spreads is not None:
                     mask |= changed_blocks(out.motion, out.cost, out.texture, geometry=g,
                                            spreads=p.change_spreads, min_texture=p.min_texture, still=still)
+                if p.moving_change_spreads is not None and not still:
+                    mask |= moving_changed_blocks(out.motion, out.cost, out.texture, out.vertical_texture, model,
+                                                  geometry=g, spreads=p.moving_change_spreads,
+                                                  min_texture=p.min_texture, max_vertical=p.max_vertical)
             else:
                 magnitude = np.abs(out.motion)
                 peak = reference.peak_threshold(reference.histogram(magnitude[valid], g.search_range))

@@ -8,7 +8,22 @@ from ..params import Geometry
 from .confidence import searchable_range
 from .egomotion import BackgroundModel
 
-__all__ = ["moving_blocks"]
+__all__ = ["judged_blocks", "moving_blocks"]
+
+
+def judged_blocks(model: BackgroundModel, *, geometry: Geometry, max_vertical: float | None) -> np.ndarray:
+    """(grid_height, grid_width) bool: the blocks whose search could have matched the background.
+
+    The model's motion lies strictly inside the motions the block can search
+    (:func:`~bbme.stages.confidence.searchable_range`), and with
+    ``max_vertical`` the fitted camera motion moves the block vertically by
+    at most that many pixels (see :func:`moving_blocks`).
+    """
+    lowest, highest = searchable_range(geometry)
+    judged = (model.field > lowest[None, :]) & (model.field < highest[None, :])
+    if max_vertical is not None:
+        judged &= np.abs(model.vertical_field()) <= max_vertical
+    return judged
 
 
 def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundModel | None, *,
@@ -54,9 +69,6 @@ def moving_blocks(motion: np.ndarray, confident: np.ndarray, model: BackgroundMo
     """
     if model is None:
         return np.zeros(motion.shape, dtype=bool)
-    lowest, highest = searchable_range(geometry)
-    reachable = (model.field > lowest[None, :]) & (model.field < highest[None, :])
-    if max_vertical is not None:
-        reachable &= np.abs(model.vertical_field()) <= max_vertical
     limit = max(spreads * model.spread, min_residual)
-    return confident & reachable & (np.abs(motion - model.field) > limit)
+    judged = judged_blocks(model, geometry=geometry, max_vertical=max_vertical)
+    return confident & judged & (np.abs(motion - model.field) > limit)
