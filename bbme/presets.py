@@ -93,7 +93,7 @@ class Preset:
         changed and counts as moving (``docs/ALGORITHM.md`` step 12b);
         ``None``: no block does.
     moving_change_spreads : float or None
-        While the camera moves, a textured block found moving with the
+        While the camera moves, a confident block found moving with the
         background whose cost per unit of texture exceeds the median by this
         many robust standard deviations has changed and counts as moving
         (``docs/ALGORITHM.md`` step 12c); ``None``: no block does.
@@ -208,10 +208,10 @@ PRESETS: dict[str, Preset] = {
                  "each frame judged alone"),
     "default": Preset(
         "default", "vertical registration, match confidence, a robust ego-motion fit, moving blocks either "
-                   "way, changed blocks on a still camera, regions, tracking and steering with hysteresis",
+                   "way, changed blocks, regions, tracking and steering with hysteresis",
         confidence=True, baseline_s=0.1, vertical_range=3, vertical_distinctness=50, background="fit",
         fit_balance=3, max_vertical=0.5,
-        change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
+        change_spreads=6.0, moving_change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
 }
 
 

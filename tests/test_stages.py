@@ -344,7 +344,7 @@ def test_a_walker_growing_in_place_before_a_still_camera_is_found_by_its_change(
 
 
 def _panning_scene():
-    """30 x 40 blocks of a pan (motion -5) whose costs are a 0.25 +- 0.03 share of their textures, which vary."""
+    """30 x 40 confident blocks of a pan (motion -5) whose costs are a 0.25 +- 0.03 share of their textures."""
     rng = np.random.default_rng(7)
     shape = FIT_GEOMETRY.grid_shape
     motion = np.full(shape, -5, np.int32)
@@ -352,81 +352,90 @@ def _panning_scene():
     vertical_texture = rng.integers(500, 4000, shape).astype(np.int32)
     share = 0.25 + rng.uniform(-0.03, 0.03, shape)
     cost = np.rint(share * (texture + vertical_texture)).astype(np.int32)
-    model = fit_background(motion, np.ones(shape, bool), min_blocks=20, spread_floor=0.5)
-    return motion, cost, texture, vertical_texture, model
+    confident = np.ones(shape, bool)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
+    return motion, cost, texture, vertical_texture, confident, model
 
 
-def _moving_changed(motion, cost, texture, vertical_texture, model, spreads=6.0, max_vertical=0.5):
-    return moving_changed_blocks(motion, cost, texture, vertical_texture, model, geometry=FIT_GEOMETRY,
-                                 spreads=spreads, min_texture=2, max_vertical=max_vertical)
+def _moving_changed(motion, cost, texture, vertical_texture, confident, model, spreads=6.0, max_vertical=0.5):
+    return moving_changed_blocks(motion, cost, texture, vertical_texture, confident, model, geometry=FIT_GEOMETRY,
+                                 spreads=spreads, max_vertical=max_vertical)
+
+
+def _changed_cost(texture, vertical_texture, where):
+    return (0.8 * (texture[where] + vertical_texture[where])).astype(np.int32)
 
 
 def test_blocks_that_change_while_the_camera_moves_stand_out_by_their_cost_per_unit_of_texture():
-    motion, cost, texture, vertical_texture, model = _panning_scene()
+    motion, cost, texture, vertical_texture, confident, model = _panning_scene()
     walker = (slice(10, 14), slice(5, 7))
-    cost[walker] = (0.8 * (texture[walker] + vertical_texture[walker])).astype(np.int32)
+    cost[walker] = _changed_cost(texture, vertical_texture, walker)
     # A heavily textured block of the background costs much, but no more per unit of texture than the rest.
     texture[20, 20] = vertical_texture[20, 20] = 20000
     cost[20, 20] = 10000
     motion[25, 10] = -4                        # a pixel from the background: still a candidate
-    cost[25, 10] = 0.8 * (texture[25, 10] + vertical_texture[25, 10])
+    cost[25, 10] = _changed_cost(texture, vertical_texture, (25, 10))
     motion[25, 12] = -7                        # two pixels: moving, step 12's business
-    cost[25, 12] = 0.8 * (texture[25, 12] + vertical_texture[25, 12])
-    texture[5, 30], cost[5, 30] = 50, 5000     # no texture to judge by
-    changed = _moving_changed(motion, cost, texture, vertical_texture, model)
+    cost[25, 12] = _changed_cost(texture, vertical_texture, (25, 12))
+    confident[5, 30] = False                   # a match not to be trusted: its cost says nothing
+    cost[5, 30] = _changed_cost(texture, vertical_texture, (5, 30))
+    changed = _moving_changed(motion, cost, texture, vertical_texture, confident, model)
     assert changed[walker].all() and changed[25, 10] and changed.sum() == 9
-    assert not _moving_changed(motion, cost, texture, vertical_texture, model, spreads=60).any()
+    assert not _moving_changed(motion, cost, texture, vertical_texture, confident, model, spreads=60).any()
     # Judged by cost alone the textured background block would stand out instead.
     assert cost[20, 20] > cost[walker].max()
 
 
 def test_changed_blocks_on_a_moving_camera_are_judged_where_step_12_judges():
-    motion, cost, texture, vertical_texture, model = _panning_scene()
+    motion, cost, texture, vertical_texture, confident, model = _panning_scene()
     cost[:, -1] = 3 * (texture[:, -1] + vertical_texture[:, -1])    # the column the pan cuts off
-    assert not _moving_changed(motion, cost, texture, vertical_texture, model)[:, -1].any()
+    assert not _moving_changed(motion, cost, texture, vertical_texture, confident, model)[:, -1].any()
     # Driving forward, the top and bottom rows slide vertically by more than half a pixel: not judged there.
     gh, gw = FIT_GEOMETRY.grid_shape
     motion = np.rint(field(gh, gw, (0, 8, 0, 0, 0))).astype(np.int32)
-    model = fit_background(motion, np.ones((gh, gw), bool), min_blocks=20, spread_floor=0.5)
+    model = fit_background(motion, confident, min_blocks=20, spread_floor=0.5)
     cost = (0.25 * (texture + vertical_texture)).astype(np.int32)
-    cost[:, 20] = 0.8 * (texture[:, 20] + vertical_texture[:, 20])
+    cost[:, 20] = _changed_cost(texture, vertical_texture, (slice(None), 20))
     slid = np.abs(model.vertical_field()) > 0.5
-    changed = _moving_changed(motion, cost, texture, vertical_texture, model)
+    changed = _moving_changed(motion, cost, texture, vertical_texture, confident, model)
     assert changed[~slid[:, 20], 20].all() and not changed[slid].any()
-    assert _moving_changed(motion, cost, texture, vertical_texture, model, max_vertical=None)[:, 20].all()
+    assert _moving_changed(motion, cost, texture, vertical_texture, confident, model, max_vertical=None)[:, 20].all()
 
 
 def test_no_block_changes_on_a_moving_camera_without_a_model_or_enough_candidates():
-    motion, cost, texture, vertical_texture, model = _panning_scene()
-    cost[10:14, 5] = 0.8 * (texture[10:14, 5] + vertical_texture[10:14, 5])
-    assert not _moving_changed(motion, cost, texture, vertical_texture, None).any()
-    texture[:] = 10
-    texture[0, 1:20] = 2000
-    assert not _moving_changed(motion, cost, texture, vertical_texture, model).any()
+    motion, cost, texture, vertical_texture, confident, model = _panning_scene()
+    cost[10:14, 5] = _changed_cost(texture, vertical_texture, (slice(10, 14), 5))
+    assert not _moving_changed(motion, cost, texture, vertical_texture, confident, None).any()
+    few = np.zeros_like(confident)
+    few[0, 1:20] = True
+    few[10:14, 5] = True                         # 23 confident blocks, 4 of them changed: too few to judge by
+    assert _moving_changed(motion, cost, texture, vertical_texture, few, model)[10:14, 5].all()
+    few[0, 16:20] = False                        # 19
+    assert not _moving_changed(motion, cost, texture, vertical_texture, few, model).any()
     # A background of identical shares has no spread: the floor keeps its rounding from counting.
-    motion, cost, texture, vertical_texture, model = _panning_scene()
+    motion, cost, texture, vertical_texture, confident, model = _panning_scene()
     texture[:], vertical_texture[:], cost[:] = 1000, 1000, 500
     limit = 2000 * (0.25 + 6 * MIN_CHANGE_SPREAD)     # the cost of the score median + 6 floors
     cost[3, 3], cost[4, 4] = limit - 1, limit + 1
-    changed = _moving_changed(motion, cost, texture, vertical_texture, model)
+    changed = _moving_changed(motion, cost, texture, vertical_texture, confident, model)
     assert changed[4, 4] and changed.sum() == 1
 
 
 def test_changed_blocks_on_a_moving_camera_join_the_moving_ones_in_the_preset_that_asks():
-    motion, cost, texture, vertical_texture, _ = _panning_scene()
+    motion, cost, texture, vertical_texture, _, _ = _panning_scene()
     walker = (slice(10, 14), slice(5, 8))
-    cost[walker] = 0.8 * (texture[walker] + vertical_texture[walker])
+    cost[walker] = _changed_cost(texture, vertical_texture, walker)
     out = StepOutputs(histogram=np.zeros(17, np.int32), threshold=0, projection=np.zeros(40, np.int32),
                       column_top=np.zeros(40, np.int32), column_bottom=np.zeros(40, np.int32), motion=motion,
                       cost=cost, second=np.full(motion.shape, 2 ** 31 - 1, np.int32), texture=texture,
                       vertical_texture=vertical_texture)
     masks = {}
-    for preset in ("default", "default:moving_change_spreads=6"):
+    for preset in ("default", "default:moving_change_spreads=none"):
         stages = HostStages(resolve_preset(preset), Params(), FIT_GEOMETRY, streams=1, fps=None,
                             path_width=0.3, margin=0.0)
         masks[preset] = stages(out, 0).mask
-    assert not masks["default"].any()
-    assert masks["default:moving_change_spreads=6"][walker].all()
+    assert masks["default"][walker].all()
+    assert not masks["default:moving_change_spreads=none"].any()
 
 
 # -- regions -----------------------------------------------------------------------------------------
@@ -617,7 +626,7 @@ def test_presets_validate_and_resolve():
             replace(PRESETS["default"], moving_change_spreads=bad)
     with pytest.raises(ValueError, match="moving_change_spreads needs background='fit'"):
         replace(PRESETS["paper"], confidence=True, moving_change_spreads=6.0)
-    assert PRESETS["paper"].moving_change_spreads is None and PRESETS["default"].moving_change_spreads is None
+    assert PRESETS["paper"].moving_change_spreads is None and PRESETS["default"].moving_change_spreads == 6.0
     for bad, error, message in ((-1, ValueError, "vertical_range must be >= 0, got -1"),
                                 (65, ValueError, "vertical_range must be <= 64, got 65"),
                                 (1.0, TypeError, "vertical_range must be an integer, got float 1.0"),

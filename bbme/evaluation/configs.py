@@ -44,8 +44,7 @@ STAGES = {
                            description="the paper's rule over the confident blocks only"),
     "+egomotion": replace(_DEFAULT, name="+egomotion", obstacles="columns", tracking=False, hold=1,
                           description="vertical registration, confidence, the ego-motion fit, moving blocks "
-                                      "either way and changed ones on a still camera; the paper's column "
-                                      "projection"),
+                                      "either way and changed ones; the paper's column projection"),
     "+regions": replace(_DEFAULT, name="+regions", tracking=False, hold=1,
                         description="as +egomotion, obstacles from regions of moving blocks"),
     "+tracking": replace(_DEFAULT, name="+tracking", hold=1,
@@ -57,16 +56,16 @@ CONFIGURATIONS: Mapping[str, Configuration] = MappingProxyType(dict((
     _named("paper", {"preset": "paper"},
            "Kim & Do's rule on the bit-exact block search (the fastest kernel backend here)"),
     _named("default", {"preset": "default"},
-           "the default preset: vertical registration, confidence, ego-motion, changed blocks on a still camera, "
+           "the default preset: vertical registration, confidence, ego-motion, changed blocks, "
            "regions, tracking, steering with hysteresis"),
     _named("dis-paper", {"preset": "paper", "backend": "opencv-dis"},
            "OpenCV's DIS optical flow (ultrafast) feeding the paper's rule: the baseline to beat"),
     _named("dis-default", {"preset": "default", "backend": "opencv-dis"},
            "OpenCV's DIS optical flow (ultrafast) feeding the default preset's stages"),
     *(_named(name, {"preset": preset}, preset.description) for name, preset in STAGES.items()),
-    _named("default+moving-change", {"preset": replace(_DEFAULT, name="default+moving-change",
-                                                       moving_change_spreads=6.0)},
-           "the default preset with changed blocks on a moving camera too (step 12c)"),
+    _named("default-still-change", {"preset": replace(_DEFAULT, name="default-still-change",
+                                                      moving_change_spreads=None)},
+           "the default preset with changed blocks on a still camera only (no step 12c)"),
     _named("default-all-blocks", {"preset": replace(_DEFAULT, name="default-all-blocks", max_vertical=None)},
            "the default preset judging every block, also those the camera's motion slides vertically"),
 )))

@@ -110,33 +110,40 @@ def changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, *,
 
 
 def moving_changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndarray, vertical_texture: np.ndarray,
-                          model: BackgroundModel | None, *, geometry: Geometry, spreads: float, min_texture: int,
-                          max_vertical: float | None) -> np.ndarray:
+                          confident: np.ndarray, model: BackgroundModel | None, *, geometry: Geometry,
+                          spreads: float, max_vertical: float | None) -> np.ndarray:
     """Blocks that changed on a moving camera, though the search found them moving with the background.
 
-    The *candidates* are the textured blocks (confident or not) that step 12
-    judges (:func:`~bbme.stages.moving.judged_blocks`) and whose winner lies
-    within :data:`STILL_MATCH` pixel of the background's motion there. A
-    candidate has *changed* when its score ``cost / (texture +
-    vertical_texture)`` exceeds the candidates' median score by more than
-    ``spreads`` robust standard deviations (``1.4826 * MAD``, at least
+    The *candidates* are the confident blocks (step 10) that step 12 judges
+    (:func:`~bbme.stages.moving.judged_blocks`) and whose winner lies within
+    :data:`STILL_MATCH` pixel of the background's motion there. A candidate
+    has *changed* when its score ``cost / (texture + vertical_texture)``
+    exceeds the candidates' median score by more than ``spreads`` robust
+    standard deviations (``1.4826 * MAD``, at least
     :data:`MIN_CHANGE_SPREAD`). The score divides the cost by what a
     misalignment of a pixel sideways and a row vertically would cost the
     block: the background's blocks miss their sub-pixel matches by up to
-    half of each, a changed block by more than that explains. With no model,
-    or fewer than :data:`MIN_STILL_BLOCKS` candidates, nothing has changed.
+    half of each, a changed block by more than that explains.
+
+    Confident blocks only, unlike step 12b's textured ones: on a moving
+    camera a block that fails the confidence tests costs much for reasons of
+    its own (a floor's near rows sliding vertically by more than the fit
+    says, a block of horizontal edges), while a confident block's match is
+    unique and inside its search range, so what it costs is its change. With
+    no model, or fewer than :data:`MIN_STILL_BLOCKS` candidates, nothing has
+    changed.
 
     Parameters
     ----------
     motion, cost, texture, vertical_texture : (grid_height, grid_width) int32
         The device's maps (steps 4 and 4c).
+    confident : (grid_height, grid_width) bool
+        Step 10's confident blocks.
     model : BackgroundModel or None
         Step 11's fit.
     geometry : Geometry
     spreads : float
         Robust standard deviations above the median score.
-    min_texture : int
-        Grey levels per pixel pair (step 10's texture test).
     max_vertical : float or None
         As for :func:`~bbme.stages.moving.moving_blocks`.
 
@@ -146,12 +153,11 @@ def moving_changed_blocks(motion: np.ndarray, cost: np.ndarray, texture: np.ndar
     """
     if model is None:
         return np.zeros(motion.shape, dtype=bool)
-    textured = textured_blocks(texture, geometry=geometry, min_texture=min_texture)
-    candidates = (textured & judged_blocks(model, geometry=geometry, max_vertical=max_vertical)
+    candidates = (confident & judged_blocks(model, geometry=geometry, max_vertical=max_vertical)
                   & (np.abs(motion - model.field) <= STILL_MATCH))
     if np.count_nonzero(candidates) < MIN_STILL_BLOCKS:
         return np.zeros(motion.shape, dtype=bool)
-    # Textured blocks have texture > 0 wherever S > 1 (min_texture 0 lets flat ones through: count them as 1).
+    # Confident blocks are textured, so texture > 0 wherever S > 1; min_texture 0 lets flat ones through.
     score = cost / np.maximum(texture.astype(np.float64) + vertical_texture, 1.0)
     scores = score[candidates]
     typical = median(scores)

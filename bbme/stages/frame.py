@@ -98,9 +98,9 @@ class HostStages:
                     mask |= changed_blocks(out.motion, out.cost, out.texture, geometry=g,
                                            spreads=p.change_spreads, min_texture=p.min_texture, still=still)
                 if p.moving_change_spreads is not None and not still:
-                    mask |= moving_changed_blocks(out.motion, out.cost, out.texture, out.vertical_texture, model,
-                                                  geometry=g, spreads=p.moving_change_spreads,
-                                                  min_texture=p.min_texture, max_vertical=p.max_vertical)
+                    mask |= moving_changed_blocks(out.motion, out.cost, out.texture, out.vertical_texture, valid,
+                                                  model, geometry=g, spreads=p.moving_change_spreads,
+                                                  max_vertical=p.max_vertical)
             else:
                 magnitude = np.abs(out.motion)
                 peak = reference.peak_threshold(reference.histogram(magnitude[valid], g.search_range))
