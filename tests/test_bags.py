@@ -96,7 +96,7 @@ def expected(frames, fps):
         result = det.process(frame)
         if result is not None:
             out.append({"frame": result.frame_index, "obstacles": [o.as_dict() for o in result.obstacles],
-                        **bbme.steer(result).as_dict()})
+                        **result.steering.as_dict()})
     return out
 
 

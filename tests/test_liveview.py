@@ -67,7 +67,7 @@ def findings():
     for frame in SyntheticClip(6, height=120, width=160, seed=2):
         result = det.process(frame)
         if result is not None:
-            steering = bbme.steer(result)
+            steering = result.steering  # what the outputs carry: the decision after hysteresis
             out.append((frame, result, steering, frame_record(result)))
     return out, det.params
 

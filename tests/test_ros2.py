@@ -46,7 +46,7 @@ def expected(frames):
     for frame in frames:
         result = det.process(frame)
         if result is not None:
-            steering = bbme.steer(result)
+            steering = result.steering  # what the outputs carry: the decision after hysteresis
             fields = {"frame": result.frame_index, "threshold": result.threshold,
                       "obstacles": [o.as_dict() for o in result.obstacles], **steering.as_dict()}
             out.append((fields, steering, render.annotate(frame, result, steering)))
