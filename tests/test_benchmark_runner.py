@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import bbme
 from bbme import benchmark
 from bbme.backends import get_backend
 from bbme.benchmark import specs, targets, timing
@@ -365,3 +366,19 @@ def test_the_machine_record_names_the_thread_settings(monkeypatch, tiny_report):
     assert record["thread_settings"] == {"POCL_MAX_PTHREAD_COUNT": "1"}
     text = benchmark.format_report(replace(tiny_report, machine=record), markdown=True)
     assert "Thread settings in the environment: POCL_MAX_PTHREAD_COUNT=1." in text
+
+
+def test_the_machine_record_names_the_opencl_cpu_devices_and_their_platform(tiny_report):
+    """Which PoCL ran (the wheel's or the system's) changes the figures: the record says it."""
+    from bbme.backends import get_backend
+    from bbme.benchmark.machine import machine_info
+
+    cpus = [n for n in bbme.backends() if n.startswith("opencl:") and get_backend(n).kind == "cpu"]
+    if not cpus:
+        pytest.skip("no OpenCL CPU device here")  # CI requires one (BBME_REQUIRE_BACKENDS)
+    record = machine_info([*cpus, "numpy"])
+    assert record["opencl_cpus"] == [f"{n}: {get_backend(n).description}" for n in cpus]
+    assert all("platform" in line for line in record["opencl_cpus"])
+    text = benchmark.format_report(replace(tiny_report, machine=record), markdown=True)
+    assert "OpenCL CPU devices: " + "; ".join(record["opencl_cpus"]) in text
+    assert machine_info(["numpy"])["opencl_cpus"] == []

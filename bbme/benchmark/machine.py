@@ -49,12 +49,13 @@ def thread_settings() -> dict[str, str]:
 
 
 def machine_info(backend_names: Iterable[str] = ()) -> dict:
-    """CPU model and cores, the load average now, and the GPUs named by the backends' descriptions."""
+    """CPU model and cores, the load average now, the GPUs named by the backends' descriptions, and the
+    OpenCL CPU devices (their platform's version says which PoCL ran: the wheel's or the system's)."""
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
         usable = os.cpu_count()
-    gpus = []
+    gpus, opencl_cpus = [], []
     for name in backend_names:
         try:
             backend = get_backend(name)
@@ -62,8 +63,10 @@ def machine_info(backend_names: Iterable[str] = ()) -> dict:
             continue
         if backend.kind == "gpu":
             gpus.append(f"{name}: {backend.description}")
+        elif backend.family == "opencl":
+            opencl_cpus.append(f"{name}: {backend.description}")
     info = {"cpu": _cpu_model(), "logical_cores": os.cpu_count(), "usable_cores": usable,
-            "platform": platform.platform(), "gpus": gpus, "load_average_start": load_average(),
+            "platform": platform.platform(), "gpus": gpus, "opencl_cpus": opencl_cpus, "load_average_start": load_average(),
             "thread_settings": thread_settings()}
     try:
         import cv2

@@ -144,7 +144,8 @@ def format_report(report: Report, *, markdown: bool = False) -> str:
             f"# bbme bench, {report.started}", "",
             f"Command: `{' '.join(report.command)}`", "",
             f"Machine: {mach['cpu']}, {mach['usable_cores']} usable cores of {mach['logical_cores']}, "
-            f"{mach['platform']}" + (f"; GPUs: {'; '.join(mach['gpus'])}" if mach["gpus"] else "; no GPU"),
+            f"{mach['platform']}" + (f"; GPUs: {'; '.join(mach['gpus'])}" if mach["gpus"] else "; no GPU")
+            + (f"; OpenCL CPU devices: {'; '.join(mach['opencl_cpus'])}" if mach.get("opencl_cpus") else ""),
             "", "Versions: " + ", ".join(f"{k} {v}" for k, v in ver.items()), "",
             f"OpenCV threads: {mach.get('opencv_threads', '-')} (OpenCV's default). Thread settings in the "
             f"environment: {_thread_settings(mach)}. Load average (1, 5, 15 min) "
