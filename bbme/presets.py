@@ -211,7 +211,8 @@ PRESETS: dict[str, Preset] = {
                    "way, changed blocks, regions, tracking and steering with hysteresis",
         confidence=True, baseline_s=0.1, vertical_range=3, vertical_distinctness=50, background="fit",
         fit_balance=3, max_vertical=0.5,
-        change_spreads=6.0, moving_change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True, hold=5),
+        change_spreads=6.0, moving_change_spreads=6.0, obstacles="regions", min_region_blocks=6, tracking=True,
+        hold=5),
 }
 
 

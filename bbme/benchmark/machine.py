@@ -66,8 +66,8 @@ def machine_info(backend_names: Iterable[str] = ()) -> dict:
         elif backend.family == "opencl":
             opencl_cpus.append(f"{name}: {backend.description}")
     info = {"cpu": _cpu_model(), "logical_cores": os.cpu_count(), "usable_cores": usable,
-            "platform": platform.platform(), "gpus": gpus, "opencl_cpus": opencl_cpus, "load_average_start": load_average(),
-            "thread_settings": thread_settings()}
+            "platform": platform.platform(), "gpus": gpus, "opencl_cpus": opencl_cpus,
+            "load_average_start": load_average(), "thread_settings": thread_settings()}
     try:
         import cv2
 

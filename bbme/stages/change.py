@@ -9,8 +9,9 @@ cost is sensor noise and compression alone. While the camera stands still
 that difference is the only evidence there is, and it needs no model of the
 motion: the still background's blocks all cost about the same.
 
-A moving camera hides a walker coming at it the same way: her blocks move
-with the background at her place, which the fit of step 11 predicts. There
+A moving camera hides a walker coming at it or walking away the same way:
+her blocks move with the background at her place, which the fit of step 11
+predicts. There
 the background's own costs are not alike, since a block matched in whole
 pixels misses its true sub-pixel match by up to half a pixel sideways and,
 after the registration in whole rows, half a row up or down; what that
