@@ -125,16 +125,19 @@ def test_without_platform_probe_says_what_to_install(monkeypatch, failure):
 def test_a_device_that_cannot_compile_is_left_out_with_the_compilers_words(monkeypatch):
     """A listed device whose compiler fails (PoCL's LLVM on a CPU newer than itself) is not offered."""
     family = sys.modules[OpenCLBackend.__module__]
-    real_build = cl.Program.build
+    real_program = cl.Program
 
-    def build(self, *args, **kwargs):
-        if self.get_info(cl.program_info.DEVICES)[0].int_ptr == broken.int_ptr:
+    class FailingProgram:
+        def build(self, *args, **kwargs):
             raise cl.RuntimeError("clBuildProgram failed: BUILD_PROGRAM_FAILURE\nerror: unknown target CPU 'generic'")
-        return real_build(self, *args, **kwargs)
 
-    first_platform = cl.get_platforms()[0]
-    broken = first_platform.get_devices()[0]
-    monkeypatch.setattr(cl.Program, "build", build)
+    def program(context, *args, **kwargs):
+        if context.devices[0].int_ptr == broken.int_ptr:
+            return FailingProgram()
+        return real_program(context, *args, **kwargs)
+
+    broken = cl.get_platforms()[0].get_devices()[0]
+    monkeypatch.setattr(cl, "Program", program)
     monkeypatch.setattr(family, "_COMPILE_FAULTS", {})
     monkeypatch.setattr(OpenCLBackend, "_opened", {})
     names, reasons = OpenCLBackend.probe()
