@@ -6,7 +6,7 @@
 #                                                so on a machine with a 10-minute limit a command, run them apart)
 #
 # Installs bbme from this tree (no dependencies fetched), records the machine, runs the
-# conformance suite on every backend usable there (the GPU ones included) and the GPU
+# conformance suite on every backend usable there but the OpenCL CPU devices (the GPU ones included) and the GPU
 # benchmarks: every GPU engine at the paper setting and 1080p, one stream from host frames
 # (the whole detector, both presets, with and without the maps), frames preloaded on the device,
 # 64 streams a call from host and device frames, three interleaved rounds (about 5 minutes),
@@ -20,8 +20,12 @@ record_machine warp pyopencl setuptools
 
 status=0
 if [ "$what" = tests ] || [ "$what" = all ]; then
-  python3 -m pytest -q -p no:cacheprovider tests/test_conformance.py tests/test_conformance_confidence.py \
-    tests/test_conformance_registration.py \
+  # The host's OpenCL CPU devices (PoCL, one or two platforms) are the CPU machine's CI's to test: run
+  # through the suite as well, they take it past a 10-minute command.
+  cpu_opencl=$(python3 -c "import bbme; from bbme.backends import get_backend; print(' and '.join(
+    f'not {n}' for n in bbme.backends() if n.startswith('opencl:') and get_backend(n).kind == 'cpu'))")
+  python3 -m pytest -q -p no:cacheprovider ${cpu_opencl:+-k "$cpu_opencl"} tests/test_conformance.py \
+    tests/test_conformance_confidence.py tests/test_conformance_registration.py \
     tests/test_warp_backend.py 2>&1 | tee "$OUT/conformance.txt"
   status=${PIPESTATUS[0]}
 fi
