@@ -615,18 +615,13 @@ def test_presets_validate_and_resolve():
         with pytest.raises(ValueError, match="max_vertical must be None or a finite number >= 0"):
             replace(PRESETS["default"], max_vertical=bad)
     assert replace(PRESETS["default"], max_vertical=None).max_vertical is None
-    for bad in (-1, float("inf"), False, "6"):
-        with pytest.raises(ValueError, match="change_spreads must be None or a finite number >= 0"):
-            replace(PRESETS["default"], change_spreads=bad)
-    with pytest.raises(ValueError, match="change_spreads needs background='fit'"):
-        replace(PRESETS["paper"], confidence=True, change_spreads=6.0)
-    assert PRESETS["paper"].change_spreads is None and PRESETS["default"].change_spreads == 6.0
-    for bad in (-1, float("nan"), True, "6"):
-        with pytest.raises(ValueError, match="moving_change_spreads must be None or a finite number >= 0"):
-            replace(PRESETS["default"], moving_change_spreads=bad)
-    with pytest.raises(ValueError, match="moving_change_spreads needs background='fit'"):
-        replace(PRESETS["paper"], confidence=True, moving_change_spreads=6.0)
-    assert PRESETS["paper"].moving_change_spreads is None and PRESETS["default"].moving_change_spreads == 6.0
+    for setting in ("change_spreads", "moving_change_spreads"):
+        for bad in (-1, float("inf"), float("nan"), False, True, "6"):
+            with pytest.raises(ValueError, match=f"^{setting} must be None or a finite number >= 0"):
+                replace(PRESETS["default"], **{setting: bad})
+        with pytest.raises(ValueError, match=f"^{setting} needs background='fit'"):
+            replace(PRESETS["paper"], confidence=True, **{setting: 6.0})
+        assert getattr(PRESETS["paper"], setting) is None and getattr(PRESETS["default"], setting) == 6.0
     for bad, error, message in ((-1, ValueError, "vertical_range must be >= 0, got -1"),
                                 (65, ValueError, "vertical_range must be <= 64, got 65"),
                                 (1.0, TypeError, "vertical_range must be an integer, got float 1.0"),
